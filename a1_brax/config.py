@@ -1,0 +1,354 @@
+"""Typed, frozen configuration, loaded from `configs/*.toml` and validated on load.
+
+`load_config(task, overrides, profile)` merges `configs/base.toml`, `configs/<task>.toml`, an
+optional `configs/profiles/<profile>.toml` and `overrides` (dotted keys, e.g.
+`{"env.num_worlds": 4096}` or the CLI's `--set env.num_worlds=4096`). Any unknown key, wrong type
+or value outside its allowed set raises `ConfigError` naming the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any, Mapping
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+
+class ConfigError(ValueError):
+    """A bad task name, config key or config value."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsNoiseConfig:
+    """Std of the additive Gaussian observation noise per group, in raw units."""
+
+    torso_height: float
+    roll_pitch: float
+    joint_pos: float
+    joint_vel: float
+    previous_joints: float
+    lin_vel: float
+    ang_vel: float
+    contacts: float
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsScaleConfig:
+    """Constant std per observation group: obs = (raw - mean) / std. The means are the
+    standing robot's (stand height, standing pose, zero velocities, contacts 0.5)."""
+
+    torso_height: float
+    roll_pitch: float
+    joint_pos: float
+    joint_vel: float
+    previous_joints: float
+    lin_vel: float
+    ang_vel: float
+    contacts: float
+    command: float
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    num_worlds: int
+    episode_length: int
+    ctrl_dt: float
+    sim_dt: float
+    solver_iterations: int
+    ls_iterations: int
+    kp: float
+    kd: float
+    action_scale: float
+    previous_joints: str
+    arena_half_size: float
+    min_torso_height: float
+    max_tilt: float
+    init_joint_noise: float
+    obs_noise: ObsNoiseConfig
+    obs_scale: ObsScaleConfig
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.ctrl_dt / self.sim_dt))
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """Table 1's coefficients, one per term (the k of each term)."""
+
+    velocity: float
+    transverse_rotation: float
+    torso_height: float
+    torque: float
+    joint_speed: float
+    slip: float
+    work: float
+    ground_impact: float
+    z_acceleration: float
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomizationConfig:
+    enabled: bool
+    com_range: float
+    friction_range: tuple[float, float]
+    motor_strength_range: tuple[float, float]
+    push_force: float
+    push_force_prob: float
+    push_torque: float
+    push_torque_prob: float
+    push_substeps: int
+    push_follows_curriculum: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class CurriculumConfig:
+    schedule: str
+    ramp_fraction: float
+    k_c0: float
+    k_d: float
+    constant: float
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    clip_epsilon: float
+    gamma: float
+    gae_lambda: float
+    value_loss_coef: float
+    entropy_coef: float
+    learning_rate: float
+    max_grad_norm: float
+    kl_target: float
+    lr_factor: float
+    lr_min: float
+    lr_max: float
+    num_epochs: int
+    num_minibatches: int
+    hidden_sizes: tuple[int, ...]
+    activation: str
+    init_log_std: float
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    num_updates: int
+    rollout_steps: int
+    seed: int
+    updates_per_call: int
+    checkpoint_every: int
+    keep_checkpoints: int
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    name: str
+    kind: str
+    direction: float
+    desired_speed: float
+    speed_range: tuple[float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    env: EnvConfig
+    reward: RewardConfig
+    randomization: RandomizationConfig
+    curriculum: CurriculumConfig
+    ppo: PPOConfig
+    train: TrainConfig
+    task: TaskConfig
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+TASKS = ("forward", "forward_speed", "backward", "turn_cw", "turn_ccw")
+ALLOWED = {
+    "env.previous_joints": ("targets", "measured"),
+    "curriculum.schedule": ("linear", "power", "constant"),
+    "ppo.activation": ("elu", "relu", "tanh", "swish"),
+    "task.kind": ("linear", "speed", "turn"),
+    "task.direction": (1.0, -1.0),
+}
+POSITIVE = (
+    "env.num_worlds", "env.episode_length", "env.ctrl_dt", "env.sim_dt", "env.solver_iterations",
+    "env.ls_iterations", "env.action_scale", "env.arena_half_size", "ppo.learning_rate",
+    "ppo.num_epochs", "ppo.num_minibatches", "ppo.kl_target", "train.num_updates",
+    "train.rollout_steps", "train.updates_per_call", "train.checkpoint_every",
+    "train.keep_checkpoints", "randomization.push_substeps",
+)
+UNIT_INTERVAL = (
+    "randomization.push_force_prob", "randomization.push_torque_prob", "ppo.gamma",
+    "ppo.gae_lambda", "curriculum.ramp_fraction", "curriculum.k_c0", "curriculum.k_d",
+    "curriculum.constant",
+)
+
+
+def available_tasks() -> tuple[str, ...]:
+    return TASKS
+
+
+def available_profiles() -> tuple[str, ...]:
+    return tuple(sorted(p.stem for p in (CONFIG_DIR / "profiles").glob("*.toml")))
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def _merge(base: dict[str, Any], over: Mapping[str, Any], where: str) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if key not in base:
+            raise ConfigError(f"unknown config key '{where}{key}' (allowed: {', '.join(sorted(base))})")
+        if isinstance(base[key], dict):
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"config key '{where}{key}' is a section, got {value!r}")
+            out[key] = _merge(base[key], value, f"{where}{key}.")
+        else:
+            out[key] = value
+    return out
+
+
+def _parse_value(text: str) -> Any:
+    """Parses a CLI value as a TOML value (`4096`, `0.5`, `true`, `[1, 2]`), else a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    nested: dict[str, Any] = {}
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        node = nested
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = _parse_value(value) if isinstance(value, str) else value
+    return nested
+
+
+def _coerce(value: Any, hint: Any, key: str) -> Any:
+    origin = typing.get_origin(hint)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"config key '{key}' must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"config key '{key}' must be an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"config key '{key}' must be a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"config key '{key}' must be a string, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"config key '{key}' must be a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], key) for v in value)
+        if len(value) != len(args):
+            raise ConfigError(f"config key '{key}' must have {len(args)} entries, got {value!r}")
+        return tuple(_coerce(v, a, key) for v, a in zip(value, args))
+    raise TypeError(f"unsupported config type {hint}")
+
+
+def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for field in dataclasses.fields(cls):
+        key = f"{where}{field.name}"
+        if field.name not in data:
+            raise ConfigError(f"config key '{key}' is missing")
+        hint = hints[field.name]
+        if dataclasses.is_dataclass(hint):
+            kwargs[field.name] = _build(hint, data[field.name], f"{key}.")
+        else:
+            kwargs[field.name] = _coerce(data[field.name], hint, key)
+    return cls(**kwargs)
+
+
+def _check(cfg: Config) -> None:
+    def get(dotted: str) -> Any:
+        node: Any = cfg
+        for part in dotted.split("."):
+            node = getattr(node, part)
+        return node
+
+    for key, allowed in ALLOWED.items():
+        if get(key) not in allowed:
+            raise ConfigError(f"config key '{key}' = {get(key)!r}; allowed values: {list(allowed)}")
+    for key in POSITIVE:
+        if not get(key) > 0:
+            raise ConfigError(f"config key '{key}' must be > 0, got {get(key)!r}")
+    for key in UNIT_INTERVAL:
+        if not 0.0 <= get(key) <= 1.0:
+            raise ConfigError(f"config key '{key}' must be in [0, 1], got {get(key)!r}")
+    env = cfg.env
+    ratio = env.ctrl_dt / env.sim_dt
+    if abs(ratio - round(ratio)) > 1e-6:
+        raise ConfigError(f"config key 'env.ctrl_dt' ({env.ctrl_dt}) must be a whole multiple of 'env.sim_dt' ({env.sim_dt})")
+    if cfg.randomization.push_substeps > env.substeps:
+        raise ConfigError(f"config key 'randomization.push_substeps' must be <= {env.substeps} (substeps per control step)")
+    batch = env.num_worlds * cfg.train.rollout_steps
+    if batch % cfg.ppo.num_minibatches:
+        raise ConfigError(f"config key 'ppo.num_minibatches' ({cfg.ppo.num_minibatches}) must divide num_worlds * rollout_steps ({batch})")
+    if cfg.task.kind == "speed" and not cfg.task.speed_range[1] > cfg.task.speed_range[0] >= 0.0:
+        raise ConfigError(f"config key 'task.speed_range' must be [low, high] with 0 <= low < high, got {list(cfg.task.speed_range)}")
+    if cfg.task.desired_speed <= 0.0:
+        raise ConfigError(f"config key 'task.desired_speed' must be > 0, got {cfg.task.desired_speed}")
+
+
+def load_config(
+    task: str = "forward",
+    overrides: Mapping[str, Any] | None = None,
+    profile: str | None = None,
+) -> Config:
+    """Loads and validates the config of `task` (one of `TASKS`).
+
+    Args:
+      task: task name, e.g. "turn_cw".
+      overrides: dotted keys to values, applied last, e.g. {"env.num_worlds": 4096}.
+      profile: optional `configs/profiles/<profile>.toml` applied before the overrides.
+    """
+    if task not in TASKS:
+        raise ConfigError(f"unknown task '{task}'; valid tasks: {', '.join(TASKS)}")
+    data = _read_toml(CONFIG_DIR / "base.toml")
+    data = _merge(data, _read_toml(CONFIG_DIR / f"{task}.toml"), "")
+    if profile is not None:
+        if profile not in available_profiles():
+            raise ConfigError(f"unknown profile '{profile}'; valid profiles: {', '.join(available_profiles())}")
+        data = _merge(data, _read_toml(CONFIG_DIR / "profiles" / f"{profile}.toml"), "")
+    data = _merge(data, _nest(overrides or {}), "")
+    cfg = _build(Config, data, "")
+    _check(cfg)
+    return cfg
+
+
+def config_from_dict(data: Mapping[str, Any]) -> Config:
+    """Rebuilds (and validates) a `Config` saved with `Config.to_dict()`, e.g. in a run dir."""
+    base = _read_toml(CONFIG_DIR / "base.toml")
+    cfg = _build(Config, _merge(base, data, ""), "")
+    _check(cfg)
+    return cfg
+
+
+def with_overrides(cfg: Config, overrides: Mapping[str, Any]) -> Config:
+    """`cfg` with dotted-key overrides applied (validated like `load_config`)."""
+    if not overrides:
+        return cfg
+    data = _merge(cfg.to_dict(), _nest(overrides), "")
+    cfg = _build(Config, data, "")
+    _check(cfg)
+    return cfg

@@ -1,0 +1,284 @@
+"""The A1 locomotion environment: one world, pure and jittable, brax `Env` interface.
+
+`reset(rng) -> State` and `step(state, action) -> State` act on a single world; callers vmap
+them over worlds. `State.pipeline_state` is the world's `mjx.Data`; everything that varies per
+world lives in `state.info`:
+
+  rng            PRNG key
+  k_c            () curriculum factor, set by the trainer (evaluation: 1)
+  step           () control steps into the episode
+  command        () desired speed V^ (m/s) or W^ (rad/s) of the episode
+  initial_height () h0, torso height at the episode's start (m)
+  last_target    (12,) previous joint-position targets (rad)
+  prev_joint_pos (12,) joint positions one control step ago (rad)
+  prev_foot_force (4, 3) foot contact forces one control step ago (N)
+  rand_*         unit variates of the world's domain randomisation (randomization.py)
+  episode_return () undiscounted return so far
+  truncation     () 1.0 where this step ended the episode by time limit or bounding box
+  final_obs      (obs,) the observation that ended the episode (before the automatic reset),
+                 which the trainer bootstraps from on truncation
+
+Observations are raw (SI units, plus the configured noise); their constant normalisation
+(`obs_normalizer()`) belongs to the policy, so that a deployed policy takes sensor values.
+
+The step resets a world whose episode ended, inside the jitted step: `state.done` marks the
+transition that ended an episode, and `state.obs` is already the new episode's first observation.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from a1_brax import randomization, rewards, tasks
+from a1_brax.config import Config
+from a1_brax.robot import Measurements, Robot, load_robot, measure, roll_pitch
+
+OBS_GROUPS = (  # name, size
+    ("torso_height", 1),
+    ("roll_pitch", 2),
+    ("joint_pos", 12),
+    ("joint_vel", 12),
+    ("previous_joints", 12),
+    ("lin_vel", 3),
+    ("ang_vel", 3),
+    ("contacts", 4),
+)
+
+
+class A1Env(Env):
+    """The paper's environment for one task (section 4), on MuJoCo MJX."""
+
+    def __init__(self, cfg: Config):
+        self.cfg = cfg
+        self.robot: Robot = load_robot(cfg.env)
+        self._init_data = self._settled_data()
+        self._obs_mean, self._obs_std, self._obs_noise = self._obs_constants()
+
+    # --- brax Env interface -------------------------------------------------------------------
+    @property
+    def observation_size(self) -> int:
+        return 50 if tasks.has_command_obs(self.cfg.task) else 49
+
+    @property
+    def action_size(self) -> int:
+        return 12
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    def obs_normalizer(self) -> tuple[jax.Array, jax.Array]:
+        """(obs,) constant mean and std; the policy normalises with them (networks.py)."""
+        return self._obs_mean, self._obs_std
+
+    def reset(self, rng: jax.Array) -> State:
+        """A new episode in the settled standing pose, with fresh randomisation draws."""
+        return self._reset(rng, jnp.ones(()))
+
+    def step(self, state: State, action: jax.Array) -> State:
+        cfg, robot = self.cfg, self.robot
+        info = state.info
+        k_c = info["k_c"]
+        rng, push_rng, noise_rng, reset_rng = jax.random.split(info["rng"], 4)
+        phys = randomization.physical_values(info, k_c, cfg.randomization)
+        model = randomization.randomized_model(
+            robot.mjx_model, robot.trunk_body, phys["com_offset"], phys["friction"]
+        )
+        target = self._action_to_target(action)
+        push = randomization.sample_push(push_rng, k_c, cfg.randomization)
+
+        data = state.pipeline_state
+        prev_joint_pos = data.qpos[robot.qpos_adr]
+        torque = jnp.zeros(12)
+        for substep in range(cfg.env.substeps):
+            torque = robot.pd_torque(target, data.qpos, data.qvel, phys["motor_strength"])
+            wrench = push if substep < cfg.randomization.push_substeps else jnp.zeros(6)
+            xfrc = jnp.zeros_like(data.xfrc_applied).at[robot.trunk_body].set(wrench)
+            data = mjx.step(model, data.replace(ctrl=torque, xfrc_applied=xfrc))
+
+        m = measure(robot, data)
+        reward_inputs = rewards.RewardInputs(
+            k_c=k_c,
+            command=info["command"],
+            torso_height=m.torso_height,
+            initial_height=info["initial_height"],
+            lin_vel=m.lin_vel,
+            ang_vel=m.ang_vel,
+            world_lin_vel=m.world_lin_vel,
+            torque=torque,
+            joint_pos=m.joint_pos,
+            prev_joint_pos=prev_joint_pos,
+            joint_vel=m.joint_vel,
+            foot_contact=m.foot_contact,
+            foot_vel=m.foot_vel,
+            foot_ang_vel=m.foot_ang_vel,
+            foot_force=m.foot_force,
+            prev_foot_force=info["prev_foot_force"],
+        )
+        terms = rewards.compute_rewards(reward_inputs, cfg.task, cfg.reward)
+        reward = sum(terms.values())
+        step_count = info["step"] + 1
+        obs = self._observation(m, target, prev_joint_pos, info["command"], noise_rng)
+
+        finite = (
+            jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+            & jnp.all(jnp.isfinite(obs)) & jnp.isfinite(reward)
+        )
+        fell = self._fell(m)
+        terminated = fell | ~finite
+        truncated = ~terminated & (
+            (step_count >= cfg.env.episode_length) | self._outside_arena(data.qpos)
+        )
+        done = terminated | truncated
+        # A non-finite world must leak nothing: zero what it produced before it is reset.
+        obs = jnp.where(finite, obs, 0.0)
+        reward = jnp.where(finite, reward, 0.0)
+        terms = {k: jnp.where(finite, v, 0.0) for k, v in terms.items()}
+        episode_return = info["episode_return"] + reward
+
+        stepped_info = {
+            **info,
+            "rng": rng,
+            "step": step_count,
+            "last_target": target,
+            "prev_joint_pos": m.joint_pos,
+            "prev_foot_force": jnp.where(finite, m.foot_force, 0.0),
+            "episode_return": episode_return,
+        }
+        fresh = self._reset(reset_rng, k_c)
+        new_info = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh.info, stepped_info)
+        new_info["truncation"] = truncated.astype(jnp.float32)
+        new_info["final_obs"] = obs
+        new_data = data.where(done, fresh.pipeline_state)  # fresh where done
+
+        metrics = {f"reward/{k}": v for k, v in terms.items()}
+        metrics.update({
+            "episode/done": done.astype(jnp.float32),
+            "episode/fell": terminated.astype(jnp.float32),
+            "episode/return": jnp.where(done, episode_return, 0.0),
+            "episode/length": jnp.where(done, step_count, 0).astype(jnp.float32),
+            "velocity/tracked": tasks.tracked_velocity(cfg.task, m.lin_vel, m.ang_vel),
+            "velocity/forward": m.lin_vel[0],
+            "velocity/yaw_rate": m.ang_vel[2],
+        })
+        metrics = {k: jnp.where(finite, v, 0.0) if k.startswith("velocity") else v for k, v in metrics.items()}
+        return State(
+            pipeline_state=new_data,
+            obs=jnp.where(done, fresh.obs, obs),
+            reward=reward,
+            done=done.astype(jnp.float32),
+            metrics=metrics,
+            info=new_info,
+        )
+
+    # --- helpers ------------------------------------------------------------------------------
+    def _settled_data(self) -> mjx.Data:
+        """The settled standing robot, PD torques applied, after one MJX forward pass, so that
+        every derived quantity (contacts, forces) is consistent and laid out as MJX lays it."""
+        robot = self.robot
+        qpos = jnp.asarray(robot.settled_qpos)
+        data = mjx.make_data(robot.mjx_model, impl="jax")
+        target = jnp.asarray(robot.standing_pose)
+        data = data.replace(qpos=qpos, ctrl=robot.pd_torque(target, qpos, data.qvel))
+        return jax.jit(mjx.forward)(robot.mjx_model, data)
+
+    def _obs_constants(self):
+        env = self.cfg.env
+        robot = self.robot
+        mean = {
+            "torso_height": [robot.stand_height],
+            "roll_pitch": [0.0, 0.0],
+            "joint_pos": robot.standing_pose,
+            "joint_vel": np.zeros(12),
+            "previous_joints": robot.standing_pose,
+            "lin_vel": np.zeros(3),
+            "ang_vel": np.zeros(3),
+            "contacts": np.full(4, 0.5),
+        }
+        means, stds, noises = [], [], []
+        for name, size in OBS_GROUPS:
+            means.append(np.asarray(mean[name], np.float32).reshape(size))
+            stds.append(np.full(size, getattr(env.obs_scale, name), np.float32))
+            noises.append(np.full(size, getattr(env.obs_noise, name), np.float32))
+        if tasks.has_command_obs(self.cfg.task):
+            low, high = self.cfg.task.speed_range
+            means.append(np.array([0.5 * (low + high)], np.float32))
+            stds.append(np.array([env.obs_scale.command], np.float32))
+            noises.append(np.zeros(1, np.float32))
+        return (jnp.asarray(np.concatenate(means)), jnp.asarray(np.concatenate(stds)),
+                jnp.asarray(np.concatenate(noises)))
+
+    def _action_to_target(self, action: jax.Array) -> jax.Array:
+        """(12,) joint targets, rad: standing pose + action_scale * action, within joint ranges."""
+        robot = self.robot
+        target = robot.standing_pose + self.cfg.env.action_scale * action
+        return jnp.clip(target, robot.joint_lower, robot.joint_upper)
+
+    def _observation(self, m: Measurements, target, prev_joint_pos, command, rng) -> jax.Array:
+        previous = target if self.cfg.env.previous_joints == "targets" else prev_joint_pos
+        parts = [
+            m.torso_height[None],  # 1
+            roll_pitch(m.torso_quat),  # 2
+            m.joint_pos,  # 12
+            m.joint_vel,  # 12
+            previous,  # 12
+            m.lin_vel,  # 3
+            m.ang_vel,  # 3
+            m.foot_contact,  # 4
+        ]
+        if tasks.has_command_obs(self.cfg.task):
+            parts.append(command[None])  # 1
+        raw = jnp.concatenate(parts)
+        return raw + self._obs_noise * jax.random.normal(rng, raw.shape)
+
+    def _fell(self, m: Measurements) -> jax.Array:
+        up_z = m.torso_rotmat[2, 2]  # cosine of the torso's tilt
+        return (
+            (m.torso_height < self.cfg.env.min_torso_height)
+            | (up_z < jnp.cos(self.cfg.env.max_tilt))
+            | (m.trunk_contact > 0)
+        )
+
+    def _outside_arena(self, qpos: jax.Array) -> jax.Array:
+        return jnp.any(jnp.abs(qpos[:2]) > self.cfg.env.arena_half_size)
+
+    def _reset(self, rng: jax.Array, k_c: jax.Array) -> State:
+        robot = self.robot
+        k_noise, k_cmd, k_rand, k_obs, k_next = jax.random.split(rng, 5)
+        noise = self.cfg.env.init_joint_noise
+        joint_pos = jnp.asarray(robot.settled_qpos[robot.qpos_adr]) + jax.random.uniform(
+            k_noise, (12,), minval=-noise, maxval=noise)
+        qpos = jnp.asarray(robot.settled_qpos).at[robot.qpos_adr].set(joint_pos)
+        data = self._init_data.replace(qpos=qpos, qvel=jnp.zeros_like(self._init_data.qvel))
+        command = tasks.sample_command(self.cfg.task, k_cmd)
+        m = measure(robot, data)
+        target = jnp.asarray(robot.standing_pose, jnp.float32)
+        obs = self._observation(m, target, m.joint_pos, command, k_obs)
+        info = {
+            "rng": k_next,
+            "k_c": jnp.asarray(k_c, jnp.float32),
+            "step": jnp.zeros((), jnp.int32),
+            "command": command,
+            "initial_height": m.torso_height,
+            "last_target": target,
+            "prev_joint_pos": m.joint_pos,
+            "prev_foot_force": m.foot_force,
+            "episode_return": jnp.zeros(()),
+            "truncation": jnp.zeros(()),
+            "final_obs": obs,
+            **randomization.sample_draws(k_rand),
+        }
+        metrics = {f"reward/{k}": jnp.zeros(()) for k in rewards.TERMS}
+        metrics.update({k: jnp.zeros(()) for k in (
+            "episode/done", "episode/fell", "episode/return", "episode/length",
+            "velocity/tracked", "velocity/forward", "velocity/yaw_rate")})
+        return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
+
+
+def make_env(cfg: Config) -> A1Env:
+    """The environment of `cfg.task` (one world; vmap over `cfg.env.num_worlds`)."""
+    return A1Env(cfg)

@@ -1,0 +1,49 @@
+"""Training metrics to `metrics.jsonl` (one line per update) and TensorBoard (`tb/`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+class MetricsLogger:
+    def __init__(self, run_dir: Path):
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._jsonl = open(self.run_dir / "metrics.jsonl", "a")
+        try:
+            from tensorboardX import SummaryWriter
+
+            self._tb = SummaryWriter(str(self.run_dir / "tb"))
+        except ImportError:  # TensorBoard logging is optional
+            self._tb = None
+
+    def log_chunk(self, first_update: int, metrics: dict, wall_time: float,
+                  steps_per_update: int, chunk_seconds: float) -> None:
+        """Writes one record per update of a chunk; `metrics` values are (n,) arrays."""
+        n = len(next(iter(metrics.values())))
+        for i in range(n):
+            update = first_update + i + 1
+            record = {k: float(np.asarray(v)[i]) for k, v in metrics.items()}
+            record.update(update=update, env_steps=update * steps_per_update,
+                          wall_time=round(wall_time, 3), steps_per_second=n * steps_per_update / chunk_seconds)
+            self._jsonl.write(json.dumps(record) + "\n")
+            if self._tb is not None:
+                for key, value in record.items():
+                    if key != "update":
+                        self._tb.add_scalar(key, value, update)
+        self._jsonl.flush()
+        if self._tb is not None:
+            self._tb.flush()
+
+    def close(self) -> None:
+        self._jsonl.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def read_metrics(run_dir: Path) -> list[dict]:
+    path = Path(run_dir) / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
