@@ -101,43 +101,12 @@ class A1Env(Env):
             data = mjx.step(model, data.replace(ctrl=torque, xfrc_applied=xfrc))
 
         m = measure(robot, data)
-        reward_inputs = rewards.RewardInputs(
-            k_c=k_c,
-            command=info["command"],
-            torso_height=m.torso_height,
-            initial_height=info["initial_height"],
-            lin_vel=m.lin_vel,
-            ang_vel=m.ang_vel,
-            world_lin_vel=m.world_lin_vel,
-            torque=torque,
-            joint_pos=m.joint_pos,
-            prev_joint_pos=prev_joint_pos,
-            joint_vel=m.joint_vel,
-            foot_contact=m.foot_contact,
-            foot_vel=m.foot_vel,
-            foot_ang_vel=m.foot_ang_vel,
-            foot_force=m.foot_force,
-            prev_foot_force=info["prev_foot_force"],
-        )
-        terms = rewards.compute_rewards(reward_inputs, cfg.task, cfg.reward)
-        reward = sum(terms.values())
-        step_count = info["step"] + 1
-        obs = self._observation(m, target, prev_joint_pos, info["command"], noise_rng)
-
-        finite = (
-            jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-            & jnp.all(jnp.isfinite(obs)) & jnp.isfinite(reward)
-        )
-        fell = self._fell(m)
-        terminated = fell | ~finite
-        truncated = ~terminated & (
-            (step_count >= cfg.env.episode_length) | self._outside_arena(data.qpos)
-        )
+        finite_state = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        t = self.transition(info, m, target, prev_joint_pos, torque, finite_state, noise_rng)
+        obs, reward, terms, finite = t["obs"], t["reward"], t["terms"], t["finite"]
+        terminated, truncated = t["terminated"], t["truncated"]
         done = terminated | truncated
-        # A non-finite world must leak nothing: zero what it produced before it is reset.
-        obs = jnp.where(finite, obs, 0.0)
-        reward = jnp.where(finite, reward, 0.0)
-        terms = {k: jnp.where(finite, v, 0.0) for k, v in terms.items()}
+        step_count = info["step"] + 1
         episode_return = info["episode_return"] + reward
 
         stepped_info = {
@@ -164,8 +133,11 @@ class A1Env(Env):
             "velocity/tracked": tasks.tracked_velocity(cfg.task, m.lin_vel, m.ang_vel),
             "velocity/forward": m.lin_vel[0],
             "velocity/yaw_rate": m.ang_vel[2],
+            "torso/x": m.torso_xy[0],
+            "torso/y": m.torso_xy[1],
         })
-        metrics = {k: jnp.where(finite, v, 0.0) if k.startswith("velocity") else v for k, v in metrics.items()}
+        metrics = {k: jnp.where(finite, v, 0.0) if k.startswith(("velocity", "torso")) else v
+                   for k, v in metrics.items()}
         return State(
             pipeline_state=new_data,
             obs=jnp.where(done, fresh.obs, obs),
@@ -174,6 +146,51 @@ class A1Env(Env):
             metrics=metrics,
             info=new_info,
         )
+
+    def transition(self, info: dict, m: Measurements, target, prev_joint_pos, torque,
+                   finite_state, rng) -> dict:
+        """Observation, reward terms and episode end of one world after its physics step.
+
+        Shared by the MJX step and the native-MuJoCo evaluation (native.py). Non-finite values
+        are zeroed here and flagged (`finite` False), which terminates the episode.
+        """
+        cfg = self.cfg
+        reward_inputs = rewards.RewardInputs(
+            k_c=info["k_c"],
+            command=info["command"],
+            torso_height=m.torso_height,
+            initial_height=info["initial_height"],
+            lin_vel=m.lin_vel,
+            ang_vel=m.ang_vel,
+            world_lin_vel=m.world_lin_vel,
+            torque=torque,
+            joint_pos=m.joint_pos,
+            prev_joint_pos=prev_joint_pos,
+            joint_vel=m.joint_vel,
+            foot_contact=m.foot_contact,
+            foot_vel=m.foot_vel,
+            foot_ang_vel=m.foot_ang_vel,
+            foot_force=m.foot_force,
+            prev_foot_force=info["prev_foot_force"],
+        )
+        terms = rewards.compute_rewards(reward_inputs, cfg.task, cfg.reward)
+        reward = sum(terms.values())
+        obs = self._observation(m, target, prev_joint_pos, info["command"], rng)
+        finite = finite_state & jnp.all(jnp.isfinite(obs)) & jnp.isfinite(reward)
+        terminated = self._fell(m) | ~finite
+        truncated = ~terminated & (
+            (info["step"] + 1 >= cfg.env.episode_length)
+            | jnp.any(jnp.abs(m.torso_xy) > cfg.env.arena_half_size)
+        )
+        # A non-finite world must leak nothing: zero what it produced before it is reset.
+        return {
+            "obs": jnp.where(finite, obs, 0.0),
+            "reward": jnp.where(finite, reward, 0.0),
+            "terms": {k: jnp.where(finite, v, 0.0) for k, v in terms.items()},
+            "finite": finite,
+            "terminated": terminated,
+            "truncated": truncated,
+        }
 
     # --- helpers ------------------------------------------------------------------------------
     def _settled_data(self) -> mjx.Data:
@@ -243,9 +260,6 @@ class A1Env(Env):
             | (m.trunk_contact > 0)
         )
 
-    def _outside_arena(self, qpos: jax.Array) -> jax.Array:
-        return jnp.any(jnp.abs(qpos[:2]) > self.cfg.env.arena_half_size)
-
     def _reset(self, rng: jax.Array, k_c: jax.Array) -> State:
         robot = self.robot
         k_noise, k_cmd, k_rand, k_obs, k_next = jax.random.split(rng, 5)
@@ -275,7 +289,7 @@ class A1Env(Env):
         metrics = {f"reward/{k}": jnp.zeros(()) for k in rewards.TERMS}
         metrics.update({k: jnp.zeros(()) for k in (
             "episode/done", "episode/fell", "episode/return", "episode/length",
-            "velocity/tracked", "velocity/forward", "velocity/yaw_rate")})
+            "velocity/tracked", "velocity/forward", "velocity/yaw_rate", "torso/x", "torso/y")})
         return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 
 

@@ -163,6 +163,7 @@ class Measurements:
     """What the observation, reward and termination read off one world's `mjx.Data`."""
 
     torso_height: jax.Array  # () m, torso (trunk frame origin) above the floor
+    torso_xy: jax.Array  # (2,) m, torso position on the floor
     torso_quat: jax.Array  # (4,) w, x, y, z, torso to world
     torso_rotmat: jax.Array  # (3, 3) torso to world
     lin_vel: jax.Array  # (3,) m/s, torso linear velocity in the torso frame
@@ -229,6 +230,7 @@ def measure(robot: Robot, data: mjx.Data) -> Measurements:
     )
     return Measurements(
         torso_height=qpos[2],
+        torso_xy=qpos[0:2],
         torso_quat=quat,
         torso_rotmat=rot,
         lin_vel=rot.T @ qvel[0:3],

@@ -1,0 +1,248 @@
+"""Evaluation as in the paper's section 5: Table 3 rows, Fig. 4 sweeps, videos, native MuJoCo.
+
+    python -m a1_brax.eval --task forward --checkpoint runs/forward-... [--episodes 100]
+        [--out DIR] [--engine mjx|mujoco|both] [--sweep-speeds] [--video FILE.mp4]
+        [--compare-paper]
+
+Every episode runs the deterministic policy for up to `env.episode_length` steps with full
+randomisation and pushes (k_c = 1), all episodes in parallel in one jitted rollout. Only each
+world's first episode counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from a1_brax import checkpoint, networks as nets, rewards
+from a1_brax.config import Config, ConfigError, available_tasks, with_overrides
+from a1_brax.env import A1Env, make_env
+
+PAPER_TABLE3 = {  # mean, std (the paper's Table 3)
+    "forward": {"return": (529, 124), "steps": (3263, 633)},
+    "backward": {"return": (508, 98), "steps": (3136, 545)},
+    "turn_cw": {"return": (85, 219), "steps": (2057, 1208)},
+    "turn_ccw": {"return": (165, 155), "steps": (2095, 1325)},
+}
+SWEEP_SPEEDS = tuple(np.round(np.arange(0.1, 1.01, 0.1), 2))  # m/s, Fig. 4's range
+
+
+def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None):
+    """(cfg, policy_fn) of a saved policy; `task` (if given) must match the policy's task."""
+    cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
+    if task is not None and task != cfg.task.name:
+        raise checkpoint.CheckpointError(
+            f"{checkpoint_path} holds a policy for task '{cfg.task.name}', not '{task}'")
+    cfg = with_overrides(cfg, overrides or {})
+    env = make_env(cfg)
+    obs_size = int(np.asarray(normalizer.mean).shape[0])
+    if obs_size != env.observation_size:
+        raise checkpoint.CheckpointError(
+            f"{checkpoint_path}: policy takes {obs_size} observations, the env gives {env.observation_size}")
+    networks = nets.make_networks(env.action_size, cfg.ppo)
+    try:
+        policy = nets.make_policy(networks, jax.tree.map(jnp.asarray, normalizer),
+                                  jax.tree.map(jnp.asarray, params), deterministic=True)
+        jax.eval_shape(policy, jnp.zeros(obs_size), jax.random.PRNGKey(0))
+    except Exception as err:
+        raise checkpoint.CheckpointError(
+            f"{checkpoint_path}: parameters do not fit the config's network ({err})") from err
+    return cfg, env, policy, update
+
+
+def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
+                     commands: np.ndarray | None = None, gamma: float = 0.998) -> dict:
+    """Runs `num_episodes` worlds to their first episode end (or the time limit) at k_c = 1.
+
+    Returns per-episode numpy arrays: return, discounted_return, steps, fell, distance_x,
+    distance_y, mean tracked velocity, and per-term reward sums.
+    """
+    cfg = env.cfg
+    horizon = cfg.env.episode_length
+
+    def run(rng):
+        k_reset, k_run = jax.random.split(rng)
+        state = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
+        info = {**state.info, "k_c": jnp.ones(num_episodes)}
+        if commands is not None:
+            info["command"] = jnp.asarray(commands, jnp.float32)
+        state = state.replace(info=info)
+        start_xy = state.pipeline_state.qpos[:, :2]
+        zeros = jnp.zeros(num_episodes)
+        acc = {
+            "alive": jnp.ones(num_episodes, bool), "return": zeros, "discounted_return": zeros,
+            "steps": zeros, "fell": zeros, "tracked_velocity_sum": zeros,
+            "x": start_xy[:, 0], "y": start_xy[:, 1],
+            **{f"reward/{k}": zeros for k in rewards.TERMS},
+        }
+
+        def body(carry, t):
+            state, acc = carry
+            action, _ = policy(state.obs, jax.random.PRNGKey(0))
+            state = jax.vmap(env.step)(state, action)
+            alive = acc["alive"]
+            a = alive.astype(jnp.float32)
+            new = dict(acc)
+            new["return"] = acc["return"] + a * state.reward
+            new["discounted_return"] = acc["discounted_return"] + a * gamma**t * state.reward
+            new["steps"] = acc["steps"] + a
+            new["fell"] = jnp.where(alive, state.metrics["episode/fell"], acc["fell"])
+            new["tracked_velocity_sum"] = acc["tracked_velocity_sum"] + a * state.metrics["velocity/tracked"]
+            new["x"] = jnp.where(alive, state.metrics["torso/x"], acc["x"])
+            new["y"] = jnp.where(alive, state.metrics["torso/y"], acc["y"])
+            for k in rewards.TERMS:
+                new[f"reward/{k}"] = acc[f"reward/{k}"] + a * state.metrics[f"reward/{k}"]
+            new["alive"] = alive & (state.done == 0)
+            return (state, new), None
+
+        (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(horizon, dtype=jnp.float32))
+        acc["distance_x"] = acc["x"] - start_xy[:, 0]
+        acc["distance_y"] = acc["y"] - start_xy[:, 1]
+        acc["command"] = state.info["command"] if commands is None else jnp.asarray(commands)
+        return acc
+
+    out = jax.device_get(jax.jit(run)(jax.random.PRNGKey(seed)))
+    out = {k: np.asarray(v) for k, v in out.items() if k not in ("alive", "x", "y")}
+    out["mean_tracked_velocity"] = out.pop("tracked_velocity_sum") / np.maximum(out["steps"], 1)
+    return out
+
+
+def mean_std(x: np.ndarray) -> dict:
+    return {"mean": float(np.mean(x)), "std": float(np.std(x))}
+
+
+def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
+    """The Table 3 row and the extra metrics of one task and engine."""
+    steps = episodes["steps"]
+    return {
+        "task": cfg.task.name,
+        "engine": engine,
+        "episodes": int(steps.shape[0]),
+        "discounted_return": mean_std(episodes["discounted_return"]),
+        "return": mean_std(episodes["return"]),
+        "steps": mean_std(steps),
+        "falls": int(episodes["fell"].sum()),
+        "desired_velocity": float(cfg.task.desired_speed) if cfg.task.kind != "speed" else None,
+        "tracked_velocity": mean_std(episodes["mean_tracked_velocity"]),
+        "distance_x": mean_std(episodes["distance_x"]),
+        "reward_terms_per_step": {
+            k: float(np.sum(episodes[f"reward/{k}"]) / max(np.sum(steps), 1)) for k in rewards.TERMS},
+    }
+
+
+def markdown_rows(rows: list[dict], compare_paper: bool) -> str:
+    lines = ["| task | engine | episodes | discounted return | return | steps | falls | tracked velocity |",
+             "|---|---|---|---|---|---|---|---|"]
+    fmt = lambda d, p=0: f"{d['mean']:.{p}f} ± {d['std']:.{p}f}"
+    for r in rows:
+        lines.append(f"| {r['task']} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
+                     f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {fmt(r['tracked_velocity'], 2)} |")
+        paper = PAPER_TABLE3.get(r["task"])
+        if compare_paper and paper:
+            lines.append(f"| {r['task']} | paper (Raisim) | 100 | {paper['return'][0]} ± {paper['return'][1]} | "
+                         f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - |")
+    return "\n".join(lines) + "\n"
+
+
+def speed_sweep(env: A1Env, policy, episodes_per_speed: int, seed: int, out_dir: Path) -> dict:
+    """Fig. 4: achieved V_x and distance travelled vs. target speed; writes PNGs and JSON."""
+    speeds = np.repeat(np.array(SWEEP_SPEEDS, np.float32), episodes_per_speed)
+    eps = rollout_episodes(env, policy, len(speeds), seed=seed, commands=speeds)
+    table = []
+    for v in SWEEP_SPEEDS:
+        sel = np.isclose(speeds, v)
+        table.append({"target_speed": float(v),
+                      "achieved_speed": mean_std(eps["mean_tracked_velocity"][sel]),
+                      "distance": mean_std(eps["distance_x"][sel]),
+                      "steps": mean_std(eps["steps"][sel])})
+    _plot_sweep(table, out_dir)
+    return {"sweep": table}
+
+
+def _plot_sweep(table: list[dict], out_dir: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    v = [r["target_speed"] for r in table]
+    for key, ylabel, name, ideal in [
+        ("achieved_speed", "achieved $V_x$ (m/s)", "fig4a_speed.png", True),
+        ("distance", "distance travelled (m)", "fig4b_distance.png", False),
+    ]:
+        fig, ax = plt.subplots(figsize=(4.5, 3.5))
+        mean = np.array([r[key]["mean"] for r in table])
+        std = np.array([r[key]["std"] for r in table])
+        ax.errorbar(v, mean, yerr=std, marker="o", capsize=3, label="a1_brax")
+        if ideal:
+            ax.plot(v, v, "k--", label="ideal")
+        ax.set_xlabel("target speed $V_{target}$ (m/s)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out_dir / name, dpi=120)
+        plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
+    parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (checked against the policy)")
+    parser.add_argument("--checkpoint", type=Path, required=True, help="run directory or policy.msgpack")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None, help="default: <checkpoint dir>/eval")
+    parser.add_argument("--engine", choices=("mjx", "mujoco", "both"), default="mjx")
+    parser.add_argument("--sweep-speeds", action="store_true", help="Fig. 4 (forward_speed only)")
+    parser.add_argument("--video", type=Path, default=None, help="render one episode to FILE (.mp4 or .gif)")
+    parser.add_argument("--video-steps", type=int, default=500)
+    parser.add_argument("--compare-paper", action="store_true")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override the saved config, e.g. --set env.episode_length=1000")
+    args = parser.parse_args(argv)
+    from a1_brax.train import parse_overrides
+
+    try:
+        if args.task is not None and args.task not in available_tasks():
+            raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
+        cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, parse_overrides(args.overrides))
+    except (ConfigError, checkpoint.CheckpointError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / "eval"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    print(f"evaluating {cfg.task.name} (policy after {update} updates) on {jax.devices()[0]}: "
+          f"{args.episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
+    rows = []
+    if args.engine in ("mjx", "both"):
+        rows.append(summarize(cfg, rollout_episodes(env, policy, args.episodes, args.seed), "mjx"))
+    if args.engine in ("mujoco", "both"):
+        from a1_brax import native
+
+        rows.append(summarize(cfg, native.rollout_episodes(env, policy, args.episodes, args.seed), "mujoco"))
+    result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows}
+    if args.sweep_speeds:
+        if cfg.task.kind != "speed":
+            print("error: --sweep-speeds needs the forward_speed task", file=sys.stderr)
+            return 2
+        result.update(speed_sweep(env, policy, max(args.episodes // len(SWEEP_SPEEDS), 1), args.seed, out_dir))
+    if args.video is not None:
+        from a1_brax import render
+
+        render.render_policy_video(env, policy, args.video, steps=args.video_steps, seed=args.seed)
+        result["video"] = str(args.video)
+    (out_dir / f"{cfg.task.name}.json").write_text(json.dumps(result, indent=2) + "\n")
+    table = markdown_rows(rows, args.compare_paper)
+    (out_dir / f"{cfg.task.name}.md").write_text(table)
+    print(table)
+    print(f"wrote {out_dir / (cfg.task.name + '.json')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

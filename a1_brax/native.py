@@ -1,0 +1,149 @@
+"""The same episodes in native MuJoCo (the C engine, on the CPU) instead of MJX.
+
+Physics runs in `mujoco.mj_step`, one `MjData` (and one randomised `MjModel`) per episode; the
+PD law, pushes, observation, reward terms and episode end are the environment's own
+(`A1Env.transition`, jitted and vmapped over episodes), fed with measurements read off the native
+data the way `robot.measure` reads them off `mjx.Data`. So a policy that only works through MJX
+artefacts shows up as a gap between the two engines' rows.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from a1_brax import randomization, rewards, tasks
+from a1_brax.env import A1Env
+from a1_brax.robot import CONTACT_FORCE_THRESHOLD, TORQUE_LIMIT, Measurements
+
+
+def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> dict:
+    """One world's `Measurements` fields as numpy arrays, read off native MuJoCo data."""
+    robot = env.robot
+    qpos, qvel = data.qpos.copy(), data.qvel.copy()
+    quat = qpos[3:7] / np.linalg.norm(qpos[3:7])
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    rot = rot.reshape(3, 3)
+    foot_force = np.zeros((4, 3))
+    foot_normal = np.zeros(4)
+    trunk_contact = 0.0
+    wrench = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        g0, g1 = int(c.geom[0]), int(c.geom[1])
+        if robot.floor_geom not in (g0, g1):
+            continue
+        other = g1 if g0 == robot.floor_geom else g0
+        if other == robot.trunk_geom and c.dist < 0:
+            trunk_contact = 1.0
+        hits = np.nonzero(robot.foot_geoms == other)[0]
+        if hits.size:
+            mujoco.mj_contactForce(model, data, i, wrench)
+            sign = 1.0 if g1 == other else -1.0
+            foot_force[hits[0]] += sign * (wrench[:3] @ c.frame.reshape(3, 3))
+            foot_normal[hits[0]] += wrench[0]
+    foot_vel = np.zeros((4, 3))
+    foot_ang_vel = np.zeros((4, 3))
+    res = np.zeros(6)
+    for k, site in enumerate(robot.foot_sites):
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, int(site), res, 0)
+        foot_ang_vel[k], foot_vel[k] = res[:3], res[3:]
+    return dict(
+        torso_height=qpos[2], torso_xy=qpos[0:2], torso_quat=quat, torso_rotmat=rot,
+        lin_vel=rot.T @ qvel[0:3], ang_vel=qvel[3:6], world_lin_vel=qvel[0:3],
+        joint_pos=qpos[robot.qpos_adr], joint_vel=qvel[robot.qvel_adr],
+        foot_force=foot_force, foot_contact=(foot_normal > CONTACT_FORCE_THRESHOLD).astype(np.float64),
+        foot_vel=foot_vel, foot_ang_vel=foot_ang_vel, trunk_contact=trunk_contact,
+    )
+
+
+def _stack(dicts: list[dict]) -> Measurements:
+    return Measurements(**{k: jnp.asarray(np.stack([d[k] for d in dicts]), jnp.float32) for k in dicts[0]})
+
+
+def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma: float = 0.998) -> dict:
+    """Native-MuJoCo counterpart of `eval.rollout_episodes` (same outputs, same randomisation)."""
+    cfg = env.cfg
+    robot = env.robot
+    n = num_episodes
+    k_reset, k_run = jax.random.split(jax.random.PRNGKey(seed))
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(k_reset, n))
+    info = jax.device_get({**state.info, "k_c": np.ones(n, np.float32)})
+    phys = jax.device_get(jax.vmap(lambda i: randomization.physical_values(i, jnp.ones(()), cfg.randomization))(info))
+    models, datas = [], []
+    for w in range(n):
+        model = copy.deepcopy(robot.mj_model)
+        model.body_ipos[robot.trunk_body] += phys["com_offset"][w]
+        model.geom_friction[:, 0] = phys["friction"][w]
+        data = mujoco.MjData(model)
+        data.qpos[:] = np.asarray(state.pipeline_state.qpos[w])
+        mujoco.mj_forward(model, data)
+        models.append(model)
+        datas.append(data)
+
+    policy_fn = jax.jit(lambda obs: policy(obs, jax.random.PRNGKey(0))[0])
+    to_target = jax.jit(jax.vmap(env._action_to_target))
+    push_fn = jax.jit(jax.vmap(lambda key: randomization.sample_push(key, jnp.ones(()), cfg.randomization)))
+    transition = jax.jit(jax.vmap(env.transition))
+
+    obs = np.asarray(state.obs)
+    alive = np.ones(n, bool)
+    acc = {k: np.zeros(n) for k in ("return", "discounted_return", "steps", "fell", "tracked_velocity_sum")}
+    acc.update({f"reward/{k}": np.zeros(n) for k in rewards.TERMS})
+    start_xy = np.stack([d.qpos[:2].copy() for d in datas])
+    last_xy = start_xy.copy()
+    rng = k_run
+    strength = phys["motor_strength"]
+    for t in range(cfg.env.episode_length):
+        rng, k_push, k_noise = jax.random.split(rng, 3)
+        target = np.asarray(to_target(policy_fn(jnp.asarray(obs))))
+        push = np.asarray(push_fn(jax.random.split(k_push, n)))
+        prev_q, torques = [], []
+        for w in range(n):
+            d = datas[w]
+            prev_q.append(d.qpos[robot.qpos_adr].copy())
+            tau = np.zeros(12)
+            if alive[w]:
+                for sub in range(cfg.env.substeps):
+                    pd = robot.kp * (target[w] - d.qpos[robot.qpos_adr]) - robot.kd * d.qvel[robot.qvel_adr]
+                    tau = strength[w] * np.clip(pd, -TORQUE_LIMIT, TORQUE_LIMIT)
+                    d.ctrl[:] = tau
+                    d.xfrc_applied[:] = 0.0
+                    if sub < cfg.randomization.push_substeps:
+                        d.xfrc_applied[robot.trunk_body] = push[w]
+                    mujoco.mj_step(models[w], d)
+            torques.append(tau)
+        m = _stack([measure_native(env, models[w], datas[w]) for w in range(n)])
+        finite = jnp.asarray([np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() for d in datas])
+        out = jax.device_get(transition(
+            info, m, jnp.asarray(target, jnp.float32), jnp.asarray(np.stack(prev_q), jnp.float32),
+            jnp.asarray(np.stack(torques), jnp.float32), finite, jax.random.split(k_noise, n)))
+        a = alive.astype(np.float64)
+        acc["return"] += a * out["reward"]
+        acc["discounted_return"] += a * gamma**t * out["reward"]
+        acc["steps"] += a
+        acc["tracked_velocity_sum"] += a * np.asarray(_tracked(env, m))
+        for k in rewards.TERMS:
+            acc[f"reward/{k}"] += a * out["terms"][k]
+        last_xy = np.where(alive[:, None], np.asarray(m.torso_xy), last_xy)
+        ended = out["terminated"] | out["truncated"]
+        acc["fell"] = np.where(alive, out["terminated"], acc["fell"])
+        alive = alive & ~ended
+        info = {**info, "step": info["step"] + 1, "prev_foot_force": np.asarray(m.foot_force, np.float32)}
+        obs = out["obs"]
+        if not alive.any():
+            break
+    acc["mean_tracked_velocity"] = acc.pop("tracked_velocity_sum") / np.maximum(acc["steps"], 1)
+    acc["distance_x"] = last_xy[:, 0] - start_xy[:, 0]
+    acc["distance_y"] = last_xy[:, 1] - start_xy[:, 1]
+    acc["command"] = np.asarray(info["command"])
+    return acc
+
+
+def _tracked(env: A1Env, m: Measurements):
+    return jax.vmap(lambda lv, av: tasks.tracked_velocity(env.cfg.task, lv, av))(m.lin_vel, m.ang_vel)
