@@ -3,6 +3,11 @@
 Public entry points: `load_config(task, overrides, profile)` and `make_env(cfg)`.
 """
 
+import os
+
+# Headless rendering: MuJoCo picks its OpenGL backend when first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from a1_brax.config import ConfigError, available_tasks, load_config
 from a1_brax.env import A1Env, make_env
 

@@ -143,9 +143,10 @@ def markdown_rows(rows: list[dict], compare_paper: bool) -> str:
     for r in rows:
         lines.append(f"| {r['task']} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
                      f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {fmt(r['tracked_velocity'], 2)} |")
-        paper = PAPER_TABLE3.get(r["task"])
+    for task in dict.fromkeys(r["task"] for r in rows):
+        paper = PAPER_TABLE3.get(task)
         if compare_paper and paper:
-            lines.append(f"| {r['task']} | paper (Raisim) | 100 | {paper['return'][0]} ± {paper['return'][1]} | "
+            lines.append(f"| {task} | paper (Raisim) | 100 | {paper['return'][0]} ± {paper['return'][1]} | "
                          f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - |")
     return "\n".join(lines) + "\n"
 

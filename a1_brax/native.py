@@ -62,6 +62,23 @@ def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> di
     )
 
 
+def physics_step(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData, target: np.ndarray,
+                 strength: np.ndarray, push: np.ndarray) -> np.ndarray:
+    """One control step of native physics (the env's substeps, PD law and push); returns the
+    torque (12,) of the last substep."""
+    robot = env.robot
+    tau = np.zeros(12)
+    for sub in range(env.cfg.env.substeps):
+        pd = robot.kp * (target - data.qpos[robot.qpos_adr]) - robot.kd * data.qvel[robot.qvel_adr]
+        tau = strength * np.clip(pd, -TORQUE_LIMIT, TORQUE_LIMIT)
+        data.ctrl[:] = tau
+        data.xfrc_applied[:] = 0.0
+        if sub < env.cfg.randomization.push_substeps:
+            data.xfrc_applied[robot.trunk_body] = push
+        mujoco.mj_step(model, data)
+    return tau
+
+
 def _stack(dicts: list[dict]) -> Measurements:
     return Measurements(**{k: jnp.asarray(np.stack([d[k] for d in dicts]), jnp.float32) for k in dicts[0]})
 
@@ -105,18 +122,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
         push = np.asarray(push_fn(jax.random.split(k_push, n)))
         prev_q, torques = [], []
         for w in range(n):
-            d = datas[w]
-            prev_q.append(d.qpos[robot.qpos_adr].copy())
-            tau = np.zeros(12)
-            if alive[w]:
-                for sub in range(cfg.env.substeps):
-                    pd = robot.kp * (target[w] - d.qpos[robot.qpos_adr]) - robot.kd * d.qvel[robot.qvel_adr]
-                    tau = strength[w] * np.clip(pd, -TORQUE_LIMIT, TORQUE_LIMIT)
-                    d.ctrl[:] = tau
-                    d.xfrc_applied[:] = 0.0
-                    if sub < cfg.randomization.push_substeps:
-                        d.xfrc_applied[robot.trunk_body] = push[w]
-                    mujoco.mj_step(models[w], d)
+            prev_q.append(datas[w].qpos[robot.qpos_adr].copy())
+            tau = physics_step(env, models[w], datas[w], target[w], strength[w], push[w]) if alive[w] else np.zeros(12)
             torques.append(tau)
         m = _stack([measure_native(env, models[w], datas[w]) for w in range(n)])
         finite = jnp.asarray([np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() for d in datas])

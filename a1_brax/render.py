@@ -2,15 +2,12 @@
 
 Needs an OpenGL backend: `MUJOCO_GL=egl` (GPU machines, or Mesa's EGL on a CPU machine:
 Debian/Ubuntu `libegl1 libgl1-mesa-dri`) or `MUJOCO_GL=osmesa` (`libosmesa6`). EGL is the
-default here when MUJOCO_GL is unset.
+default (set in `a1_brax/__init__.py`) when MUJOCO_GL is unset.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import jax
 import jax.numpy as jnp

@@ -152,8 +152,7 @@ class Trainer:
             grads, metrics = grad_fn(params, old_log_std, self.networks, ts.normalizer, mb, ppo)
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             params = optax.apply_updates(params, updates)
-            metrics = {**metrics, "ppo/kl": kl, "ppo/learning_rate": lr,
-                       "ppo/grad_norm": optax.global_norm(grads)}
+            metrics = {**metrics, "ppo/kl": kl, "ppo/grad_norm": optax.global_norm(grads)}
             return (params, opt_state), metrics
 
         def epoch(carry, key):
@@ -165,7 +164,9 @@ class Trainer:
 
         keys = jax.random.split(rng, ppo.num_epochs)
         (params, opt_state), metrics = jax.lax.scan(epoch, (ts.params, ts.opt_state), keys)
-        return params, opt_state, jax.tree.map(jnp.mean, metrics)
+        metrics = jax.tree.map(jnp.mean, metrics)
+        metrics["ppo/learning_rate"] = learning_rate(opt_state)  # the LR after the update
+        return params, opt_state, metrics
 
     def update(self, ts: TrainingState) -> tuple[TrainingState, dict]:
         """One PPO update: set k_c, roll out, GAE, epochs of minibatch steps."""

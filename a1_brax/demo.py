@@ -1,0 +1,64 @@
+"""The README's first command: a trained A1 policy evaluated with the paper's metrics, a video
+and plots, on whatever machine this is (CPU included).
+
+    python -m a1_brax.demo --task forward [--episodes 20] [--out demo/]
+
+Uses the shipped policy `policies/<task>.msgpack` when there is one; otherwise it first trains
+a short run with the `cpu` profile (a few minutes on a CPU; that robot does not walk yet).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from a1_brax import eval as evaluation
+from a1_brax.config import ConfigError, available_tasks, load_config
+
+POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="forward", help=f"one of: {', '.join(available_tasks())}")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--out", type=Path, default=Path("demo"))
+    args = parser.parse_args(argv)
+    if args.task not in available_tasks():
+        print(f"error: unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}", file=sys.stderr)
+        return 2
+    out = args.out / args.task
+    out.mkdir(parents=True, exist_ok=True)
+    policy = POLICY_DIR / f"{args.task}.msgpack"
+    if policy.is_file():
+        print(f"using the shipped policy {policy}", flush=True)
+        curves = POLICY_DIR / f"{args.task}.metrics.jsonl"
+    else:
+        from a1_brax import train
+
+        print(f"no shipped policy for {args.task}: training a short CPU run first", flush=True)
+        run_dir = out / "run"
+        shutil.rmtree(run_dir, ignore_errors=True)
+        try:
+            train.run_training(load_config(args.task, profile="cpu"), run_dir)
+        except ConfigError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        policy, curves = run_dir, run_dir / "metrics.jsonl"
+    if curves.is_file():
+        from a1_brax.plots import learning_curves
+
+        records = [json.loads(l) for l in curves.read_text().splitlines() if l.strip()]
+        print(f"wrote {learning_curves(records, out / 'curves.png', f'{args.task} training')}")
+    eval_args = ["--task", args.task, "--checkpoint", str(policy), "--episodes", str(args.episodes),
+                 "--out", str(out), "--compare-paper", "--video", str(out / f"{args.task}.mp4")]
+    if args.task == "forward_speed":
+        eval_args.append("--sweep-speeds")
+    return evaluation.main(eval_args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Learning curves of a run: `python -m a1_brax.plots RUN_DIR [--out FILE.png]`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from a1_brax import rewards
+from a1_brax.logger import read_metrics
+
+
+def learning_curves(records: list[dict], out_png: Path, title: str = "") -> Path:
+    """Writes a 2x3 figure: return, episode length, tracked velocity, fall rate, k_c and
+    learning rate, and the per-term rewards, all against env steps."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = np.array([r["env_steps"] for r in records]) / 1e6
+    col = lambda k: np.array([r.get(k, np.nan) for r in records])
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    panels = [
+        ("episode/return", "episode return (undiscounted)"),
+        ("episode/length", "episode length (steps)"),
+        ("velocity/tracked", "tracked velocity (m/s or rad/s)"),
+        ("episode/fall_rate", "fraction of episodes ending in a fall"),
+    ]
+    for ax, (key, label) in zip(axes.flat, panels):
+        y = col(key)
+        if key.startswith("episode/"):
+            y = np.where(col("episode/count") > 0, y, np.nan)
+        ax.plot(steps, y, lw=1)
+        ax.set_title(label, fontsize=10)
+    ax = axes.flat[4]
+    ax.plot(steps, col("curriculum/k_c"), label="k_c")
+    ax2 = ax.twinx()
+    ax2.semilogy(steps, col("ppo/learning_rate"), color="tab:red", lw=0.8, label="learning rate")
+    ax.set_title("curriculum k_c (left), learning rate (right)", fontsize=10)
+    ax = axes.flat[5]
+    for term in rewards.TERMS:
+        ax.plot(steps, col(f"reward/{term}"), lw=0.8, label=term)
+    ax.set_title("reward terms per step (weighted)", fontsize=10)
+    ax.legend(fontsize=6, ncol=2)
+    for ax in axes.flat:
+        ax.set_xlabel("env steps (millions)", fontsize=8)
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    if not (args.run_dir / "metrics.jsonl").is_file():
+        print(f"error: {args.run_dir} has no metrics.jsonl", file=sys.stderr)
+        return 2
+    out = learning_curves(read_metrics(args.run_dir), args.out or args.run_dir / "curves.png", str(args.run_dir))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""Shared, session-scoped fixtures for the environment tests.
+
+Compiling `A1Env.step` takes ~12 s on a 2-core CPU, so every environment is built once per
+session and its `reset` / `step` are jitted once and shared by all tests that use it.
+
+- `forward_env`:       "forward", randomisation disabled, the default physics (2 substeps).
+- `forward_env_rand`:  "forward", randomisation enabled, with ctrl_dt = sim_dt (1 substep) so that
+                       the applied torque is the PD law evaluated on the previous control step's
+                       data, which the tests recompute independently.
+- `forward_env_batch`: `forward_env`'s reset/step vmapped over worlds (jitted once).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any, Callable
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
+from mujoco import mjx  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from a1_brax.config import Config, load_config  # noqa: E402
+from a1_brax.env import A1Env, make_env  # noqa: E402
+
+
+@dataclasses.dataclass
+class EnvBundle:
+    cfg: Config
+    env: A1Env
+    reset: Callable[[jax.Array], Any]
+    step: Callable[[Any, jax.Array], Any]
+    _cache: dict = dataclasses.field(default_factory=dict)
+
+
+def _bundle(cfg: Config) -> EnvBundle:
+    env = make_env(cfg)
+    return EnvBundle(cfg=cfg, env=env, reset=jax.jit(env.reset), step=jax.jit(env.step))
+
+
+@pytest.fixture(scope="session")
+def forward_env() -> EnvBundle:
+    return _bundle(load_config("forward", {"randomization.enabled": False}))
+
+
+@pytest.fixture(scope="session")
+def forward_env_rand() -> EnvBundle:
+    return _bundle(load_config("forward", {"randomization.enabled": True, "env.ctrl_dt": 0.005}))
+
+
+@pytest.fixture(scope="session")
+def forward_env_batch(forward_env) -> EnvBundle:
+    env = forward_env.env
+    return EnvBundle(
+        cfg=forward_env.cfg, env=env, reset=jax.jit(jax.vmap(env.reset)), step=jax.jit(jax.vmap(env.step))
+    )
+
+
+def set_info(state, **values):
+    """A copy of `state` with `state.info[k]` replaced (as float32 arrays where given floats)."""
+    info = dict(state.info)
+    for k, v in values.items():
+        info[k] = jnp.asarray(v, dtype=jnp.asarray(state.info[k]).dtype)
+    return state.replace(info=info)
+
+
+def random_rollout(bundle: EnvBundle, num_steps: int = 6, seed: int = 0, k_c: float = 1.0,
+                   action_scale: float = 1.0):
+    """[(prev_state, action, new_state)] of random-action steps from one reset, cached per
+    bundle and arguments. k_c is written into the reset state's info."""
+    key = ("rollout", num_steps, seed, k_c, action_scale)
+    if key not in bundle._cache:
+        rng = np.random.default_rng(seed)
+        state = set_info(bundle.reset(jax.random.PRNGKey(seed)), k_c=k_c)
+        out = []
+        for _ in range(num_steps):
+            action = jnp.asarray(action_scale * rng.uniform(-1.0, 1.0, 12), jnp.float32)
+            new = bundle.step(state, action)
+            out.append((state, action, new))
+            state = new
+        bundle._cache[key] = out
+    return bundle._cache[key]
+
+
+def native_data(robot, data) -> mujoco.MjData:
+    """Native MjData of one world's mjx.Data (`mjx.get_data`).
+
+    get_data (MuJoCo 4.0.1) reallocates the contacts but fills only the fields MJX has: it leaves
+    MjContact's adhesion, exclude and surfacevel uninitialised, and mj_contactForce adds the
+    adhesion to the normal force (seen: a random +0.07 N). Zero them, as MJX's contacts are.
+    """
+    d = mjx.get_data(robot.mj_model, data)
+    d.contact.adhesion[:] = 0.0
+    d.contact.exclude[:] = 0
+    d.contact.surfacevel[:] = 0.0
+    return d
+
+
+def native_foot_forces(robot, d: mujoco.MjData):
+    """Native MuJoCo: (4, 3) world-frame force of the floor on each foot (FR, FL, RR, RL) and
+    (4,) normal forces, from mj_contactForce over the active contacts of `d`."""
+    forces, normals = np.zeros((4, 3)), np.zeros(4)
+    f6 = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = int(c.geom[0]), int(c.geom[1])
+        for k, foot in enumerate(robot.foot_geoms):
+            if {g1, g2} == {robot.floor_geom, int(foot)}:
+                mujoco.mj_contactForce(robot.mj_model, d, i, f6)
+                # f6 is in the contact frame (rows of c.frame: normal, tangent, tangent) and is the
+                # force geom1 exerts on geom2.
+                world = c.frame.reshape(3, 3).T @ f6[:3]
+                forces[k] += world if g2 == foot else -world
+                normals[k] += f6[0]
+    return forces, normals

@@ -1,0 +1,76 @@
+"""Policy files and training-state checkpoints: round trips, corruption, interrupted saves."""
+
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from a1_brax import checkpoint, networks as nets
+from a1_brax.config import load_config
+
+
+@pytest.fixture(scope="module")
+def policy_setup():
+    cfg = load_config("turn_cw", {"ppo.hidden_sizes": [16, 16]})
+    networks = nets.make_networks(12, cfg.ppo)
+    params = nets.init_params(jax.random.PRNGKey(0), networks, 49, cfg.ppo)
+    normalizer = nets.Normalizer(mean=jnp.linspace(0, 1, 49), std=jnp.full(49, 0.7))
+    return cfg, networks, params, normalizer
+
+
+def test_policy_round_trip_gives_identical_actions(policy_setup, tmp_path):
+    cfg, networks, params, normalizer = policy_setup
+    path = tmp_path / "policy.msgpack"
+    checkpoint.save_policy(path, cfg, params, normalizer, update=7)
+    cfg2, params2, normalizer2, update = checkpoint.load_policy(path)
+    assert cfg2 == cfg and update == 7
+    obs = jax.random.normal(jax.random.PRNGKey(1), (5, 49))
+    a1, _ = nets.make_policy(networks, normalizer, params, True)(obs, None)
+    a2, _ = nets.make_policy(networks, jax.tree.map(jnp.asarray, normalizer2),
+                             jax.tree.map(jnp.asarray, params2), True)(obs, None)
+    np.testing.assert_array_equal(a1, a2)
+    assert checkpoint.load_policy(tmp_path)[3] == 7  # a run directory works too
+
+
+def test_corrupt_or_missing_policy_gives_a_clear_error(policy_setup, tmp_path):
+    cfg, _, params, normalizer = policy_setup
+    path = tmp_path / "policy.msgpack"
+    checkpoint.save_policy(path, cfg, params, normalizer, update=1)
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(checkpoint.CheckpointError, match="not a readable"):
+        checkpoint.load_policy(path)
+    with pytest.raises(checkpoint.CheckpointError, match="no policy"):
+        checkpoint.load_policy(tmp_path / "missing")
+    (tmp_path / "config.json").write_text("{not json")
+    with pytest.raises(checkpoint.CheckpointError, match="corrupt"):
+        checkpoint.read_config(tmp_path)
+
+
+def test_interrupted_or_corrupt_save_keeps_the_previous_checkpoint(tmp_path):
+    manager = checkpoint.CheckpointManager(tmp_path, keep=3)
+    template = {"w": jnp.zeros(3), "empty": jnp.zeros((0,))}
+    manager._manager.save(1, args=checkpoint.ocp.args.StandardSave(checkpoint._to_savable({"w": jnp.ones(3), "empty": jnp.zeros((0,))})))
+    manager._manager.wait_until_finished()
+    # A save killed half-way leaves orbax's temporary folder, which is never taken as a checkpoint.
+    (tmp_path / "checkpoints" / "2.orbax-checkpoint-tmp").mkdir()
+    restored = checkpoint.CheckpointManager(tmp_path).restore_latest(template)
+    np.testing.assert_array_equal(restored["w"], np.ones(3))
+    # A finished but corrupted newer checkpoint falls back to the older one.
+    shutil.copytree(tmp_path / "checkpoints" / "1", tmp_path / "checkpoints" / "3")
+    for f in (tmp_path / "checkpoints" / "3").rglob("*"):
+        if f.is_file() and f.stat().st_size > 0:
+            f.write_bytes(b"garbage")
+    restored = checkpoint.CheckpointManager(tmp_path).restore_latest(template)
+    np.testing.assert_array_equal(restored["w"], np.ones(3))
+
+
+def test_mismatched_checkpoint_is_rejected(tmp_path):
+    manager = checkpoint.CheckpointManager(tmp_path)
+    manager._manager.save(1, args=checkpoint.ocp.args.StandardSave({"['w']": jnp.ones(3)}))
+    manager._manager.wait_until_finished()
+    with pytest.raises(checkpoint.CheckpointError, match="no usable checkpoint"):
+        checkpoint.CheckpointManager(tmp_path).restore_latest({"w": jnp.zeros(5)})
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
+        checkpoint.CheckpointManager(tmp_path / "empty").restore_latest({"w": jnp.zeros(5)})

@@ -1,0 +1,249 @@
+"""a1_brax/config.py: loading, validation, CLI overrides, immutability, round trip."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from a1_brax.config import (
+    TASKS,
+    Config,
+    ConfigError,
+    available_profiles,
+    available_tasks,
+    config_from_dict,
+    load_config,
+    with_overrides,
+)
+
+# What configs/<task>.toml promise (the paper's section 4 and NOTES.md).
+EXPECTED_TASKS = {
+    "forward": ("linear", 1.0),
+    "backward": ("linear", -1.0),
+    "forward_speed": ("speed", 1.0),
+    "turn_ccw": ("turn", 1.0),
+    "turn_cw": ("turn", -1.0),
+}
+
+
+def test_available_tasks_are_the_five_tasks():
+    assert set(available_tasks()) == set(EXPECTED_TASKS)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_every_task_loads(task):
+    cfg = load_config(task)
+    assert isinstance(cfg, Config)
+    kind, direction = EXPECTED_TASKS[task]
+    assert cfg.task.name == task
+    assert cfg.task.kind == kind
+    assert cfg.task.direction == direction
+    assert cfg.task.desired_speed > 0
+    # Paper values shared by all tasks.
+    assert cfg.env.episode_length == 3500
+    assert cfg.env.num_worlds == 100
+    assert cfg.env.substeps * cfg.env.sim_dt == pytest.approx(cfg.env.ctrl_dt)
+
+
+def test_speed_task_has_a_speed_range():
+    cfg = load_config("forward_speed")
+    low, high = cfg.task.speed_range
+    assert 0.0 <= low < high
+
+
+@pytest.mark.parametrize("profile", available_profiles())
+def test_every_profile_loads(profile):
+    cfg = load_config("forward", profile=profile)
+    assert isinstance(cfg, Config)
+
+
+def test_profile_overrides_base():
+    base = load_config("forward")
+    cpu = load_config("forward", profile="cpu")
+    assert "cpu" in available_profiles()
+    assert cpu.env.num_worlds == 32 != base.env.num_worlds
+    assert cpu.ppo.hidden_sizes == (128, 128)
+
+
+def test_unknown_profile():
+    with pytest.raises(ConfigError, match="nope_profile"):
+        load_config("forward", profile="nope_profile")
+
+
+def test_bad_task_name_lists_valid_tasks():
+    with pytest.raises(ConfigError) as err:
+        load_config("run_sideways")
+    msg = str(err.value)
+    assert "run_sideways" in msg
+    for task in TASKS:
+        assert task in msg
+
+
+def test_unknown_key_is_named():
+    with pytest.raises(ConfigError, match=r"env\.nope"):
+        load_config("forward", {"env.nope": 1})
+
+
+def test_unknown_section_is_named():
+    with pytest.raises(ConfigError, match="nosuchsection"):
+        load_config("forward", {"nosuchsection.x": 1})
+
+
+def test_section_given_a_value():
+    with pytest.raises(ConfigError, match=r"env\.obs_noise"):
+        load_config("forward", {"env.obs_noise": 1.0})
+
+
+def test_bad_allowed_value_lists_allowed_values():
+    with pytest.raises(ConfigError) as err:
+        load_config("forward", {"curriculum.schedule": "cubic"})
+    msg = str(err.value)
+    assert "curriculum.schedule" in msg and "cubic" in msg
+    for allowed in ("linear", "power", "constant"):
+        assert allowed in msg
+
+
+def test_bad_direction():
+    with pytest.raises(ConfigError, match=r"task\.direction"):
+        load_config("forward", {"task.direction": 0.5})
+
+
+@pytest.mark.parametrize(
+    "key, value, words",
+    [
+        ("env.num_worlds", 1.5, "integer"),
+        ("env.num_worlds", True, "integer"),
+        ("randomization.enabled", 1, "true or false"),
+        ("curriculum.schedule", 3, "string"),
+        ("env.kp", "stiff", "number"),
+        ("randomization.friction_range", 0.5, "list"),
+        ("randomization.friction_range", [0.5, 1.0, 2.0], "2 entries"),
+    ],
+)
+def test_wrong_type(key, value, words):
+    with pytest.raises(ConfigError) as err:
+        load_config("forward", {key: value})
+    assert key in str(err.value)
+    assert words in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "overrides, key",
+    [
+        ({"env.num_worlds": 0}, "env.num_worlds"),
+        ({"ppo.gamma": 1.5}, "ppo.gamma"),
+        ({"env.sim_dt": 0.003}, "env.ctrl_dt"),  # 0.01 is not a whole multiple of 0.003
+        ({"randomization.push_substeps": 3}, "randomization.push_substeps"),  # > 2 substeps
+        ({"ppo.num_minibatches": 7}, "ppo.num_minibatches"),  # 100 * 128 % 7 != 0
+        ({"task.desired_speed": 0.0}, "task.desired_speed"),
+    ],
+)
+def test_value_checks(overrides, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config("forward", overrides)
+
+
+def test_speed_range_checked_for_speed_task():
+    with pytest.raises(ConfigError, match=r"task\.speed_range"):
+        load_config("forward_speed", {"task.speed_range": [1.0, 0.5]})
+
+
+def test_cli_string_overrides_parse():
+    cfg = load_config(
+        "forward",
+        {
+            "env.num_worlds": "4096",
+            "env.kp": "55.5",
+            "randomization.enabled": "false",
+            "ppo.hidden_sizes": "[64, 32]",
+            "curriculum.schedule": "power",  # not a TOML value: kept as a string
+            "randomization.friction_range": "[0.6, 1.0]",
+        },
+    )
+    assert cfg.env.num_worlds == 4096 and type(cfg.env.num_worlds) is int
+    assert cfg.env.kp == 55.5 and type(cfg.env.kp) is float
+    assert cfg.randomization.enabled is False
+    assert cfg.ppo.hidden_sizes == (64, 32)
+    assert cfg.curriculum.schedule == "power"
+    assert cfg.randomization.friction_range == (0.6, 1.0)
+
+
+def test_int_accepted_for_float():
+    cfg = load_config("forward", {"env.kp": 50})
+    assert cfg.env.kp == 50.0 and type(cfg.env.kp) is float
+
+
+def test_overrides_do_not_touch_other_keys():
+    base = load_config("forward")
+    cfg = load_config("forward", {"env.num_worlds": 8})
+    assert cfg.env.num_worlds == 8
+    assert dataclasses.replace(cfg.env, num_worlds=base.env.num_worlds) == base.env
+    assert cfg.reward == base.reward and cfg.ppo == base.ppo
+
+
+def test_config_is_frozen():
+    cfg = load_config("forward")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.env.num_worlds = 3  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.env = None  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.env.obs_noise.joint_vel = 0.0  # type: ignore[misc]
+    hash(cfg.env)  # frozen dataclasses of hashable fields are hashable (used as a cache key)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_round_trip(task):
+    cfg = load_config(task, {"env.num_worlds": 8, "ppo.hidden_sizes": [32, 16]})
+    assert config_from_dict(cfg.to_dict()) == cfg
+    # As saved in a run dir: through JSON, where tuples become lists.
+    assert config_from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
+def test_config_from_dict_validates():
+    data = load_config("forward").to_dict()
+    data["curriculum"]["schedule"] = "cubic"
+    with pytest.raises(ConfigError, match="curriculum.schedule"):
+        config_from_dict(data)
+    data = load_config("forward").to_dict()
+    data["env"]["bogus"] = 1
+    with pytest.raises(ConfigError, match=r"env\.bogus"):
+        config_from_dict(data)
+
+
+def test_reward_coefficients_are_table_1():
+    # Table 1 of the paper, typed from the paper.
+    table1 = dict(
+        velocity=1.25, transverse_rotation=-0.9, torso_height=-1.0, torque=-0.0005,
+        joint_speed=-0.0015, slip=-0.1, work=-0.125, ground_impact=-0.000015, z_acceleration=-2.0,
+    )
+    for task in TASKS:
+        assert dataclasses.asdict(load_config(task).reward) == pytest.approx(table1)
+
+
+def test_ppo_is_table_2():
+    ppo = load_config("forward").ppo
+    assert ppo.clip_epsilon == 0.2
+    assert ppo.gamma == 0.998
+    assert ppo.gae_lambda == 0.95
+    assert ppo.value_loss_coef == 0.5
+    assert ppo.entropy_coef == 0.0
+    assert ppo.learning_rate == 0.0005
+    assert ppo.max_grad_norm == 0.5
+    assert ppo.kl_target == 0.01
+    assert ppo.hidden_sizes == (512, 512)
+
+
+def test_with_overrides():
+    cfg = load_config("turn_cw")
+    assert with_overrides(cfg, {}) is cfg
+    new = with_overrides(cfg, {"env.num_worlds": "64", "curriculum.schedule": "power"})
+    assert new.env.num_worlds == 64 and new.curriculum.schedule == "power"
+    assert new.task == cfg.task and new.reward == cfg.reward
+    assert cfg.env.num_worlds == 100  # the original is untouched
+    with pytest.raises(ConfigError, match=r"env\.nope"):
+        with_overrides(cfg, {"env.nope": 1})
+    with pytest.raises(ConfigError, match="cubic"):
+        with_overrides(cfg, {"curriculum.schedule": "cubic"})

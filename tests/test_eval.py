@@ -1,0 +1,120 @@
+"""Evaluation: Table 3 schema, Fig. 4 sweep, videos, native MuJoCo vs MJX, bad checkpoints."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from a1_brax import checkpoint, eval as evaluation, native, networks as nets, render
+from a1_brax.config import load_config
+from a1_brax.env import make_env
+
+SHORT = {"env.episode_length": 40, "ppo.hidden_sizes": [16, 16]}
+
+
+def _save_tiny_policy(path, task, overrides=SHORT):
+    cfg = load_config(task, overrides)
+    env = make_env(cfg)
+    networks = nets.make_networks(12, cfg.ppo)
+    params = nets.init_params(jax.random.PRNGKey(0), networks, env.observation_size, cfg.ppo)
+    mean, std = env.obs_normalizer()
+    checkpoint.save_policy(path, cfg, params, nets.Normalizer(mean, std), update=3)
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_forward(tmp_path_factory):
+    path = _save_tiny_policy(tmp_path_factory.mktemp("pol") / "policy.msgpack", "forward")
+    cfg, env, policy, update = evaluation.load_for_eval(path, "forward")
+    return path, cfg, env, policy
+
+
+def test_table3_row_is_consistent_with_the_episodes(tiny_forward):
+    _, cfg, env, policy = tiny_forward
+    eps = evaluation.rollout_episodes(env, policy, 6, seed=0)
+    assert np.all(eps["steps"] <= cfg.env.episode_length) and np.all(eps["steps"] >= 1)
+    # An episode that ran to the limit did not fall; a short one did.
+    assert np.all((eps["steps"] < cfg.env.episode_length) == (eps["fell"] > 0))
+    row = evaluation.summarize(cfg, eps, "mjx")
+    assert row["episodes"] == 6 and row["falls"] == int(eps["fell"].sum())
+    assert row["steps"]["mean"] == pytest.approx(eps["steps"].mean())
+    assert set(row["reward_terms_per_step"]) == {"velocity", "transverse_rotation", "torso_height", "torque",
+                                                 "joint_speed", "slip", "work", "ground_impact", "z_acceleration"}
+    terms_total = sum(np.sum(eps[f"reward/{k}"]) for k in row["reward_terms_per_step"])
+    assert terms_total == pytest.approx(np.sum(eps["return"]), rel=1e-4, abs=1e-3)
+    one = evaluation.summarize(cfg, {k: v[:1] for k, v in eps.items()}, "mjx")
+    assert one["return"]["std"] == 0.0 and one["steps"]["std"] == 0.0
+    md = evaluation.markdown_rows([row], compare_paper=True)
+    assert "paper (Raisim)" in md and "529 ± 124" in md
+
+
+def test_cli_writes_json_markdown_and_video(tiny_forward, tmp_path):
+    path = tiny_forward[0]
+    video = tmp_path / "v.gif"
+    rc = evaluation.main(["--task", "forward", "--checkpoint", str(path), "--episodes", "3", "--out", str(tmp_path),
+                          "--video", str(video), "--video-steps", "20", "--compare-paper"])
+    assert rc == 0
+    result = json.loads((tmp_path / "forward.json").read_text())
+    assert result["rows"][0]["episodes"] == 3 and result["rows"][0]["steps"]["mean"] <= 40
+    assert (tmp_path / "forward.md").read_text().count("|") > 10
+    assert video.stat().st_size > 1000
+
+
+def test_rendered_frames_are_not_blank(tiny_forward):
+    _, cfg, env, policy = tiny_forward
+    frames = render.render_frames(env, render.rollout_qpos(env, policy, 4), width=64, height=48, every=2)
+    assert len(frames) == 2 and frames[0].shape == (48, 64, 3) and frames[0].std() > 5
+
+
+def test_speed_sweep_writes_fig4(tmp_path):
+    path = _save_tiny_policy(tmp_path / "p.msgpack", "forward_speed", {"env.episode_length": 15, "ppo.hidden_sizes": [8]})
+    _, env, policy, _ = evaluation.load_for_eval(path, "forward_speed")
+    out = evaluation.speed_sweep(env, policy, 1, 0, tmp_path)
+    assert [r["target_speed"] for r in out["sweep"]] == list(evaluation.SWEEP_SPEEDS)
+    for name in ("fig4a_speed.png", "fig4b_distance.png"):
+        assert (tmp_path / name).stat().st_size > 5000
+
+
+def test_bad_checkpoints_fail_clearly(tiny_forward, tmp_path, capsys):
+    path = tiny_forward[0]
+    with pytest.raises(checkpoint.CheckpointError, match="holds a policy for task 'forward'"):
+        evaluation.load_for_eval(path, "turn_cw")
+    assert evaluation.main(["--task", "forward", "--checkpoint", str(tmp_path / "missing")]) == 2
+    assert "no policy" in capsys.readouterr().err
+    assert evaluation.main(["--task", "nope", "--checkpoint", str(path)]) == 2
+    assert "valid tasks" in capsys.readouterr().err
+
+
+def test_native_mujoco_agrees_with_mjx_over_the_first_steps():
+    """The same fixed target sequence, randomisation off: MJX and the C engine stay close."""
+    cfg = load_config("forward", {"randomization.enabled": False, "env.init_joint_noise": 0.0})
+    env = make_env(cfg)
+    steps = 25
+    actions = 0.5 * np.sin(np.arange(steps)[:, None] * 0.3 + np.arange(12)[None])
+    state = env.reset(jax.random.PRNGKey(0))
+
+    def body(s, a):
+        s = env.step(s, a)
+        return s, s.pipeline_state.qpos
+    _, mjx_qpos = jax.jit(lambda s, a: jax.lax.scan(body, s, a))(state, jnp.asarray(actions, jnp.float32))
+
+    model = env.robot.mj_model
+    data = mujoco.MjData(model)
+    data.qpos[:] = np.asarray(state.pipeline_state.qpos)
+    mujoco.mj_forward(model, data)
+    targets = np.asarray(jax.vmap(env._action_to_target)(jnp.asarray(actions, jnp.float32)))
+    native_qpos = []
+    for t in range(steps):
+        native.physics_step(env, model, data, targets[t], np.ones(12), np.zeros(6))
+        native_qpos.append(data.qpos.copy())
+    native_qpos = np.array(native_qpos)
+    mjx_qpos = np.asarray(mjx_qpos)
+    joint_err = np.abs(native_qpos[:, 7:] - mjx_qpos[:, 7:]).max()
+    height_err = np.abs(native_qpos[:, 2] - mjx_qpos[:, 2]).max()
+    assert joint_err < 0.02, joint_err
+    assert height_err < 0.005, height_err
+    # The joints really moved, so the agreement is not trivial.
+    assert np.abs(native_qpos[:, 7:] - native_qpos[0, 7:]).max() > 0.05

@@ -1,0 +1,92 @@
+"""The PPO trainer: exact resume, chunking, the CLI, and learning on an easy signal."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from a1_brax import checkpoint, train
+from a1_brax.config import load_config
+
+TINY = {
+    "env.num_worlds": 8, "train.rollout_steps": 8, "train.num_updates": 4,
+    "train.updates_per_call": 2, "train.checkpoint_every": 2, "ppo.hidden_sizes": [32, 32],
+    "ppo.num_minibatches": 2, "ppo.num_epochs": 2,
+}
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    cfg = load_config("forward", TINY)
+    trainer = train.make_train(cfg)
+    run = jax.jit(trainer.run, static_argnums=1)
+    init = jax.jit(trainer.init)
+    return cfg, trainer, init, run
+
+
+def test_chunks_equal_one_scan_and_metrics_are_logged(tiny):
+    cfg, trainer, init, run = tiny
+    ts0 = init(jax.random.PRNGKey(0))
+    straight, metrics = run(ts0, 2)
+    half, _ = run(init(jax.random.PRNGKey(0)), 1)
+    half, _ = run(half, 1)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), straight.params, half.params)
+    assert int(straight.update) == 2
+    for key in ["ppo/learning_rate", "ppo/kl", "curriculum/k_c", "episode/return", "reward/velocity", "loss/value"]:
+        assert metrics[key].shape == (2,)
+        assert np.all(np.isfinite(metrics[key]))
+    # Linear curriculum, ramp over half of 4 updates: k_c = 0, 0.5 at updates 0, 1.
+    np.testing.assert_allclose(metrics["curriculum/k_c"], [0.0, 0.5])
+    # The learning rate in the optimiser state is the one the KL rule set last.
+    assert float(train.learning_rate(straight.opt_state)) == pytest.approx(float(metrics["ppo/learning_rate"][-1]), rel=1e-6)
+
+
+def test_resume_is_exact(tiny, tmp_path):
+    """N updates straight equal N/2, save, restore into a fresh process state, N/2."""
+    cfg, trainer, init, run = tiny
+    straight, _ = run(init(jax.random.PRNGKey(0)), 4)
+    first, _ = run(init(jax.random.PRNGKey(0)), 2)
+    manager = checkpoint.CheckpointManager(tmp_path, keep=2)
+    manager.save(first, cfg)
+    restored = manager.restore_latest(init(jax.random.PRNGKey(123)))
+    assert int(restored.update) == 2
+    resumed, _ = run(restored, 2)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), straight.params, resumed.params)
+    assert float(train.learning_rate(straight.opt_state)) == pytest.approx(float(train.learning_rate(resumed.opt_state)), rel=1e-6)
+    np.testing.assert_array_equal(straight.rng, resumed.rng)
+
+
+def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
+    args = ["--task", "forward"] + [a for k, v in TINY.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    run_dir = tmp_path / "run"
+    assert train.main(args + ["--run-dir", str(run_dir)]) == 0
+    assert (run_dir / "policy.msgpack").is_file() and (run_dir / "config.json").is_file()
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(l)["update"] for l in lines] == [1, 2, 3, 4]
+    assert train.main(["--resume", str(run_dir), "--set", "train.num_updates=6"]) == 0
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(l)["update"] for l in lines][-2:] == [5, 6]
+    out = capsys.readouterr().out
+    assert "resumed" in out and "steps/s" in out and "k_c" in out
+    assert train.main(["--task", "walk_on_hands"]) == 2
+    assert "valid tasks" in capsys.readouterr().err
+    assert train.main(["--task", "forward", "--set", "curriculum.schedule=cubic"]) == 2
+    assert "allowed values" in capsys.readouterr().err
+    assert train.main(["--resume", str(tmp_path / "nowhere")]) == 2
+
+
+def test_learns_to_walk_forward_on_the_velocity_signal():
+    """k_c fixed at 0 (velocity reward only): the mean forward velocity must rise."""
+    cfg = load_config("forward", {
+        "env.num_worlds": 64, "train.rollout_steps": 32, "train.num_updates": 30,
+        "ppo.hidden_sizes": [64, 64], "ppo.num_minibatches": 4, "ppo.num_epochs": 4,
+        "curriculum.schedule": "constant", "curriculum.constant": 0.0,
+    })
+    trainer = train.make_train(cfg)
+    ts, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    v = np.asarray(metrics["velocity/forward"])
+    r = np.asarray(metrics["reward/velocity"])
+    assert v[-5:].mean() > v[:5].mean() + 0.15, v
+    assert r[-5:].mean() > r[:5].mean(), r
