@@ -46,13 +46,13 @@ def test_chunks_equal_one_scan_and_metrics_are_logged(tiny):
 def test_resume_is_exact(tiny, tmp_path):
     """N updates straight equal N/2, save, restore into a fresh process state, N/2."""
     cfg, trainer, init, run = tiny
-    straight, _ = run(init(jax.random.PRNGKey(0)), 4)
-    first, _ = run(init(jax.random.PRNGKey(0)), 2)
+    straight, _ = run(init(jax.random.PRNGKey(0)), 2)  # the scan lengths of the test above: no recompiles
+    first, _ = run(init(jax.random.PRNGKey(0)), 1)
     manager = checkpoint.CheckpointManager(tmp_path, keep=2)
     manager.save(first, cfg)
     restored = manager.restore_latest(init(jax.random.PRNGKey(123)))
-    assert int(restored.update) == 2
-    resumed, _ = run(restored, 2)
+    assert int(restored.update) == 1
+    resumed, _ = run(restored, 1)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), straight.params, resumed.params)
     assert float(train.learning_rate(straight.opt_state)) == pytest.approx(float(train.learning_rate(resumed.opt_state)), rel=1e-6)
     np.testing.assert_array_equal(straight.rng, resumed.rng)
