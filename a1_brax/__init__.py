@@ -3,10 +3,18 @@
 Public entry points: `load_config(task, overrides, profile)` and `make_env(cfg)`.
 """
 
+import contextlib
+import ctypes.util
+import io
 import os
 
-# Headless rendering: MuJoCo picks its OpenGL backend when first imported.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# Headless rendering: MuJoCo picks its OpenGL backend when first imported. EGL where the system
+# has it (a machine without libEGL can still simulate and train; only videos need GL).
+if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+with contextlib.redirect_stdout(io.StringIO()):  # mjx prints a note when its optional warp backend is absent
+    from mujoco import mjx  # noqa: F401
 
 from a1_brax.config import ConfigError, available_tasks, load_config
 from a1_brax.env import A1Env, make_env

@@ -76,8 +76,15 @@ class A1Env(Env):
         return self._obs_mean, self._obs_std
 
     def reset(self, rng: jax.Array) -> State:
-        """A new episode in the settled standing pose, with fresh randomisation draws."""
+        """A new episode in the settled standing pose, with fresh randomisation draws; k_c = 1
+        (set another with `with_curriculum`)."""
         return self._reset(rng, jnp.ones(()))
+
+    @staticmethod
+    def with_curriculum(state: State, k_c) -> State:
+        """`state` (one world or a batch) with every world's curriculum factor set to `k_c`."""
+        k_c = jnp.broadcast_to(jnp.asarray(k_c, jnp.float32), state.info["k_c"].shape)
+        return state.replace(info={**state.info, "k_c": k_c})
 
     def step(self, state: State, action: jax.Array) -> State:
         cfg, robot = self.cfg, self.robot

@@ -34,7 +34,9 @@ SWEEP_SPEEDS = tuple(np.round(np.arange(0.1, 1.01, 0.1), 2))  # m/s, Fig. 4's ra
 
 
 def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None):
-    """(cfg, policy_fn) of a saved policy; `task` (if given) must match the policy's task."""
+    """(cfg, env, policy, update) of a saved policy: its config (with `overrides`), the env it
+    acts in, the deterministic `policy(obs, rng) -> (action, extras)` and the update it was saved
+    at. `task`, if given, must match the policy's task."""
     cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
     if task is not None and task != cfg.task.name:
         raise checkpoint.CheckpointError(
@@ -69,10 +71,9 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
     def run(rng):
         k_reset, k_run = jax.random.split(rng)
         state = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
-        info = {**state.info, "k_c": jnp.ones(num_episodes)}
+        state = env.with_curriculum(state, 1.0)
         if commands is not None:
-            info["command"] = jnp.asarray(commands, jnp.float32)
-        state = state.replace(info=info)
+            state = state.replace(info={**state.info, "command": jnp.asarray(commands, jnp.float32)})
         start_xy = state.pipeline_state.qpos[:, :2]
         zeros = jnp.zeros(num_episodes)
         acc = {

@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 
@@ -20,8 +19,7 @@ from a1_brax.env import A1Env
 def rollout_qpos(env: A1Env, policy, steps: int, seed: int = 0) -> np.ndarray:
     """(steps, nq) joint positions of one world at k_c = 1 (resets included)."""
     def run(rng):
-        state = env.reset(rng)
-        state = state.replace(info={**state.info, "k_c": jnp.ones(())})
+        state = env.with_curriculum(env.reset(rng), 1.0)
 
         def body(state, _):
             action, _ = policy(state.obs, jax.random.PRNGKey(0))

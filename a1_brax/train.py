@@ -172,8 +172,7 @@ class Trainer:
         """One PPO update: set k_c, roll out, GAE, epochs of minibatch steps."""
         rng, k_roll, k_learn = jax.random.split(ts.rng, 3)
         k_c = curriculum_factor(ts.update, self.cfg.train.num_updates, self.cfg.curriculum)
-        env_state = ts.env_state.replace(
-            info={**ts.env_state.info, "k_c": jnp.full_like(ts.env_state.info["k_c"], k_c)})
+        env_state = self.env.with_curriculum(ts.env_state, k_c)
         env_state, rollout, step_metrics = self._rollout(ts.replace(env_state=env_state), k_roll)
         advantages, targets = self._advantages(ts, env_state, rollout)
         flat = lambda x: x.reshape((-1,) + x.shape[2:])

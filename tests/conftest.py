@@ -17,6 +17,7 @@ import os
 from typing import Any, Callable
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: headless rendering
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -5,5 +5,4 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONPATH=/tmp/site:$PWD
 export PYTHONUNBUFFERED=1
 export XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_triton_gemm_any=true"
-export MUJOCO_GL=egl
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
