@@ -12,12 +12,15 @@ A run directory holds
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
@@ -99,7 +102,7 @@ class CheckpointManager:
 def _to_savable(tree) -> dict[str, Any]:
     """The non-empty leaves of a pytree keyed by their path (orbax refuses empty arrays)."""
     leaves = jax.tree_util.tree_leaves_with_path(tree)
-    return {jax.tree_util.keystr(path): leaf for path, leaf in leaves if np.size(leaf) > 0}
+    return {jax.tree_util.keystr(path): leaf for path, leaf in leaves if math.prod(jnp.shape(leaf)) > 0}
 
 
 def _from_savable(template, saved: dict[str, Any]):
@@ -143,3 +146,24 @@ def load_policy(path: Path) -> tuple[Config, dict, nets.Normalizer, int]:
     except Exception as err:
         raise CheckpointError(f"{path} is not a readable a1_brax policy (corrupt or truncated?): {err}") from err
     return cfg, params, normalizer, int(state["update"])
+
+
+def policy_from_checkpoint(run_dir: Path, step: int) -> tuple[Config, dict, nets.Normalizer, int]:
+    """Like `load_policy`, but from the full training checkpoint of update `step` of a run."""
+    from a1_brax.train import make_train  # the training state's structure comes from the trainer
+
+    cfg = read_config(run_dir)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, devices=1))  # any machine
+    manager = CheckpointManager(run_dir)
+    steps = list(manager._manager.all_steps())
+    if step not in steps:
+        raise CheckpointError(f"{run_dir} has no checkpoint of update {step} (it has {sorted(steps)})")
+    template = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
+    try:
+        saved = manager._manager.restore(step, args=ocp.args.StandardRestore(_to_savable(template)))
+    except Exception as err:
+        raise CheckpointError(f"checkpoint {step} in {run_dir} is unusable: {err}") from err
+    ts = _from_savable(template, saved)
+    params = {"actor": jax.device_get(ts.params["actor"]), "log_std": np.asarray(ts.params["log_std"])}
+    normalizer = nets.Normalizer(mean=np.asarray(ts.normalizer.mean), std=np.asarray(ts.normalizer.std))
+    return cfg, params, normalizer, step

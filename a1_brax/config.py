@@ -88,6 +88,7 @@ class RewardConfig:
     work: float
     ground_impact: float
     z_acceleration: float
+    only_positive: bool  # train on max(reward, 0) (legged_gym's only_positive_rewards); eval reports the paper's sum
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,7 +101,7 @@ class RandomizationConfig:
     push_force_prob: float
     push_torque: float
     push_torque_prob: float
-    push_substeps: int
+    push_duration: float
     push_follows_curriculum: bool
 
 
@@ -141,6 +142,9 @@ class TrainConfig:
     updates_per_call: int
     checkpoint_every: int
     keep_checkpoints: int
+    # Data parallelism: worlds split over this many devices per process (0: all local devices);
+    # checked against the machine by `train.make_train` (docs/DESIGN.md, "Several devices").
+    devices: int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,7 +183,7 @@ POSITIVE = (
     "env.ls_iterations", "env.action_scale", "env.arena_half_size", "ppo.learning_rate",
     "ppo.num_epochs", "ppo.num_minibatches", "ppo.kl_target", "train.num_updates",
     "train.rollout_steps", "train.updates_per_call", "train.checkpoint_every",
-    "train.keep_checkpoints", "randomization.push_substeps",
+    "train.keep_checkpoints", "randomization.push_duration",
 )
 UNIT_INTERVAL = (
     "randomization.push_force_prob", "randomization.push_torque_prob", "ppo.gamma",
@@ -299,8 +303,8 @@ def _check(cfg: Config) -> None:
     ratio = env.ctrl_dt / env.sim_dt
     if abs(ratio - round(ratio)) > 1e-6:
         raise ConfigError(f"config key 'env.ctrl_dt' ({env.ctrl_dt}) must be a whole multiple of 'env.sim_dt' ({env.sim_dt})")
-    if cfg.randomization.push_substeps > env.substeps:
-        raise ConfigError(f"config key 'randomization.push_substeps' must be <= {env.substeps} (substeps per control step)")
+    if cfg.randomization.push_duration > env.ctrl_dt + 1e-9:
+        raise ConfigError(f"config key 'randomization.push_duration' must be <= env.ctrl_dt ({env.ctrl_dt} s)")
     batch = env.num_worlds * cfg.train.rollout_steps
     if batch % cfg.ppo.num_minibatches:
         raise ConfigError(f"config key 'ppo.num_minibatches' ({cfg.ppo.num_minibatches}) must divide num_worlds * rollout_steps ({batch})")

@@ -101,9 +101,10 @@ class A1Env(Env):
         data = state.pipeline_state
         prev_joint_pos = data.qpos[robot.qpos_adr]
         torque = jnp.zeros(12)
+        push_substeps, push_scale = randomization.push_profile(cfg.randomization, cfg.env.sim_dt)
         for substep in range(cfg.env.substeps):
             torque = robot.pd_torque(target, data.qpos, data.qvel, phys["motor_strength"])
-            wrench = push if substep < cfg.randomization.push_substeps else jnp.zeros(6)
+            wrench = push_scale * push if substep < push_substeps else jnp.zeros(6)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[robot.trunk_body].set(wrench)
             data = mjx.step(model, data.replace(ctrl=torque, xfrc_applied=xfrc))
 
@@ -133,6 +134,7 @@ class A1Env(Env):
 
         metrics = {f"reward/{k}": v for k, v in terms.items()}
         metrics.update({
+            "reward/total": reward,
             "episode/done": done.astype(jnp.float32),
             "episode/fell": terminated.astype(jnp.float32),
             "episode/return": jnp.where(done, episode_return, 0.0),
@@ -148,7 +150,7 @@ class A1Env(Env):
         return State(
             pipeline_state=new_data,
             obs=jnp.where(done, fresh.obs, obs),
-            reward=reward,
+            reward=jnp.maximum(reward, 0.0) if cfg.reward.only_positive else reward,
             done=done.astype(jnp.float32),
             metrics=metrics,
             info=new_info,
@@ -294,7 +296,7 @@ class A1Env(Env):
             **randomization.sample_draws(k_rand),
         }
         metrics = {f"reward/{k}": jnp.zeros(()) for k in rewards.TERMS}
-        metrics.update({k: jnp.zeros(()) for k in (
+        metrics.update({k: jnp.zeros(()) for k in ("reward/total",
             "episode/done", "episode/fell", "episode/return", "episode/length",
             "velocity/tracked", "velocity/forward", "velocity/yaw_rate", "torso/x", "torso/y")})
         return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)

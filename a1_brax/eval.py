@@ -33,11 +33,16 @@ PAPER_TABLE3 = {  # mean, std (the paper's Table 3)
 SWEEP_SPEEDS = tuple(np.round(np.arange(0.1, 1.01, 0.1), 2))  # m/s, Fig. 4's range
 
 
-def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None):
+def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None,
+                  step: int | None = None):
     """(cfg, env, policy, update) of a saved policy: its config (with `overrides`), the env it
     acts in, the deterministic `policy(obs, rng) -> (action, extras)` and the update it was saved
-    at. `task`, if given, must match the policy's task."""
-    cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
+    at. `task`, if given, must match the policy's task. With `step`, the policy comes from the
+    run's full checkpoint of that update instead of its latest `policy.msgpack`."""
+    if step is None:
+        cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
+    else:
+        cfg, params, normalizer, update = checkpoint.policy_from_checkpoint(checkpoint_path, step)
     if task is not None and task != cfg.task.name:
         raise checkpoint.CheckpointError(
             f"{checkpoint_path} holds a policy for task '{cfg.task.name}', not '{task}'")
@@ -90,8 +95,9 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
             alive = acc["alive"]
             a = alive.astype(jnp.float32)
             new = dict(acc)
-            new["return"] = acc["return"] + a * state.reward
-            new["discounted_return"] = acc["discounted_return"] + a * gamma**t * state.reward
+            reward = state.metrics["reward/total"]  # the paper's reward, never clipped
+            new["return"] = acc["return"] + a * reward
+            new["discounted_return"] = acc["discounted_return"] + a * gamma**t * reward
             new["steps"] = acc["steps"] + a
             new["fell"] = jnp.where(alive, state.metrics["episode/fell"], acc["fell"])
             new["tracked_velocity_sum"] = acc["tracked_velocity_sum"] + a * state.metrics["velocity/tracked"]
@@ -196,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
     parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (checked against the policy)")
     parser.add_argument("--checkpoint", type=Path, required=True, help="run directory or policy.msgpack")
+    parser.add_argument("--step", type=int, default=None,
+                        help="evaluate the run's checkpoint of this update (default: its latest policy)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="default: <checkpoint dir>/eval")
@@ -212,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.task is not None and args.task not in available_tasks():
             raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
-        cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, parse_overrides(args.overrides))
+        cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, parse_overrides(args.overrides),
+                                                 args.step)
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

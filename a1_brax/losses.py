@@ -71,16 +71,22 @@ def compute_ppo_loss(
     normalizer: nets.Normalizer,
     batch: Batch,
     cfg: PPOConfig,
+    advantage_stats: tuple[jax.Array, jax.Array] | None = None,
 ) -> tuple[jax.Array, dict]:
     """Clipped surrogate + value loss - entropy bonus, with its metrics.
 
     loss = -mean(min(rho A, clip(rho, 1-eps, 1+eps) A)) + c_v mean((V - V_target)^2) - c_e H
-    with advantages normalised over the minibatch.
+    with advantages normalised over the minibatch: by `advantage_stats` = (mean, std) where
+    given (data-parallel training passes those of the whole minibatch, all devices' shards),
+    else by `batch`'s own mean and std.
     """
     mean, log_std = nets.action_distribution(networks, normalizer, params, batch.obs)
     log_prob = nets.gaussian_log_prob(batch.action, mean, log_std)
     ratio = jnp.exp(log_prob - batch.log_prob)
-    adv = (batch.advantage - batch.advantage.mean()) / (batch.advantage.std() + 1e-8)
+    if advantage_stats is None:
+        advantage_stats = (batch.advantage.mean(), batch.advantage.std())
+    adv_mean, adv_std = advantage_stats
+    adv = (batch.advantage - adv_mean) / (adv_std + 1e-8)
     surrogate = jnp.minimum(
         ratio * adv, jnp.clip(ratio, 1 - cfg.clip_epsilon, 1 + cfg.clip_epsilon) * adv
     )

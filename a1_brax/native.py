@@ -68,13 +68,14 @@ def physics_step(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData, target:
     torque (12,) of the last substep."""
     robot = env.robot
     tau = np.zeros(12)
+    push_substeps, push_scale = randomization.push_profile(env.cfg.randomization, env.cfg.env.sim_dt)
     for sub in range(env.cfg.env.substeps):
         pd = robot.kp * (target - data.qpos[robot.qpos_adr]) - robot.kd * data.qvel[robot.qvel_adr]
         tau = strength * np.clip(pd, -TORQUE_LIMIT, TORQUE_LIMIT)
         data.ctrl[:] = tau
         data.xfrc_applied[:] = 0.0
-        if sub < env.cfg.randomization.push_substeps:
-            data.xfrc_applied[robot.trunk_body] = push
+        if sub < push_substeps:
+            data.xfrc_applied[robot.trunk_body] = push_scale * push
         mujoco.mj_step(model, data)
     return tau
 

@@ -7,8 +7,9 @@ the current k_c at every step (NOTES.md's reading of the paper):
 - motor strength    = c + k_c * (U(a, b) - c) per joint (scales the PD torque and its limit).
 Pushes are drawn every control step: a force of `push_force` N in a uniformly random 3-D direction
 on the torso with probability `push_force_prob`, a torque of `push_torque` N*m likewise with
-`push_torque_prob`; both last `push_substeps` physics substeps and scale with k_c when
-`push_follows_curriculum`.
+`push_torque_prob`; both last `push_duration` seconds and scale with k_c when
+`push_follows_curriculum`. A push shorter than the physics step is applied for one substep with
+its magnitude scaled by push_duration / sim_dt, which delivers the same impulse (`push_profile`).
 """
 
 from __future__ import annotations
@@ -52,6 +53,12 @@ def randomized_model(model: mjx.Model, trunk_body: int, com_offset, friction) ->
         body_ipos=model.body_ipos.at[trunk_body].add(com_offset),
         geom_friction=model.geom_friction.at[:, 0].set(friction),
     )
+
+
+def push_profile(cfg: RandomizationConfig, sim_dt: float) -> tuple[int, float]:
+    """(substeps a push lasts, magnitude scale) for a push of `push_duration` seconds."""
+    substeps = max(1, int(round(cfg.push_duration / sim_dt)))
+    return substeps, min(1.0, cfg.push_duration / sim_dt)
 
 
 def _unit_vector(rng: jax.Array) -> jax.Array:

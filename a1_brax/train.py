@@ -5,6 +5,14 @@
 run, a pure function that can be jitted (and vmapped over seeds). The CLI (`python -m
 a1_brax.train`, `make train TASK=...`) runs chunks of `train.updates_per_call` updates and logs,
 checkpoints and resumes between them.
+
+Data parallelism (`train.devices`): with D > 1 devices the worlds are split over a 1-D mesh
+(axis `"worlds"`); `update` / `run` run under `shard_map`, each device rolling out its worlds and
+computing their advantages, and the PPO epochs average gradients, advantage statistics, KL and
+metrics with `pmean` / `psum`. Parameters, optimiser state, rng and update count are replicated,
+the env state is sharded on its world axis. The result equals a one-device run of the same
+worlds to float tolerance (the sample ordering is D-independent: `minibatch_indices`). With one
+device there is no mesh and no `shard_map`: the plain single-device computation.
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ import dataclasses
 import datetime
 import functools
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -21,9 +30,11 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from brax.envs.base import State
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from a1_brax import checkpoint, losses
 from a1_brax import networks as nets
@@ -33,6 +44,50 @@ from a1_brax.curriculum import curriculum_factor
 from a1_brax.env import A1Env, make_env
 
 
+WORLD_AXIS = "worlds"  # the mesh axis the worlds are split over
+
+
+def _shard_map(fn, mesh: Mesh, in_specs, out_specs):
+    """`jax.shard_map` (jax >= 0.7), else the older `jax.experimental.shard_map`.
+
+    Replication checking is off (`check_vma` / `check_rep` False): collectives are explicit, as
+    under pmap. With it on, `jax.grad` with respect to the replicated parameters of a per-device
+    loss would already sum the gradients over devices (and our `pmean` would then be wrong by a
+    factor D); that the replicated outputs really are identical is tested instead
+    (tests/test_parallel.py).
+    """
+    if hasattr(jax, "shard_map"):
+        return jax.shard_map(fn, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
+    from jax.experimental.shard_map import shard_map  # jax < 0.7
+
+    return shard_map(fn, mesh, in_specs, out_specs, check_rep=False)
+
+
+def minibatch_indices(key: jax.Array, num_steps: int, num_worlds: int, num_minibatches: int,
+                      world_offset: jax.Array | int = 0) -> jax.Array:
+    """(M, B_local) indices into one device's flattened (T * n) batch, index `t * n + w`.
+
+    The ordering, the same for any number of devices D: the worlds form groups of g consecutive
+    worlds, g = M / gcd(M, T) (g = 1, one world a group, when M divides T). Each group's T * g
+    samples are shuffled by `jax.random.permutation(fold_in(key, global group index))`, and
+    minibatch b takes the b-th of M equal slices of every group's shuffled samples. Minibatch b
+    of the run is thus the same set of samples whether the worlds sit on one device or are
+    split over D (a device holds whole groups and computes only its own groups' permutations, so
+    its shard of minibatch b is its groups' b-th slices); a minibatch holds the same number of
+    samples of every group (stratified by world). `world_offset` is the global index of this
+    device's first world (a multiple of g). Needs g | n, i.e. M | n * T.
+    """
+    g = num_minibatches // math.gcd(num_minibatches, num_steps)
+    size = num_steps * g  # samples of a group
+    groups = num_worlds // g
+    group_ids = world_offset // g + jnp.arange(groups)
+    perms = jax.vmap(lambda j: jax.random.permutation(jax.random.fold_in(key, j), size))(group_ids)
+    t, member = perms // g, perms % g  # (groups, size): time step and world within the group
+    flat = t * num_worlds + jnp.arange(groups)[:, None] * g + member
+    flat = flat.reshape(groups, num_minibatches, size // num_minibatches)
+    return flat.transpose(1, 0, 2).reshape(num_minibatches, -1)
+
+
 @struct.dataclass
 class TrainingState:
     """Everything a run needs to continue exactly: saved whole in every checkpoint."""
@@ -40,7 +95,7 @@ class TrainingState:
     params: dict  # {"actor", "critic", "log_std"}
     opt_state: Any  # optax state; holds the adaptive learning rate
     normalizer: nets.Normalizer
-    env_state: State  # batched over worlds
+    env_state: State  # batched over worlds (sharded over the mesh's worlds axis)
     rng: jax.Array
     update: jax.Array  # () int32, updates done so far
 
@@ -86,6 +141,69 @@ class Trainer:
     env: A1Env
     networks: nets.Networks
     optimizer: optax.GradientTransformation
+    # The 1-D device mesh (axis WORLD_AXIS) the worlds are split over; None: one device, no
+    # shard_map and no collectives.
+    mesh: Mesh | None = None
+
+    # --- devices ---------------------------------------------------------------------------
+    @property
+    def num_devices(self) -> int:
+        return 1 if self.mesh is None else self.mesh.size
+
+    def _pmean(self, tree):
+        return tree if self.mesh is None else jax.lax.pmean(tree, WORLD_AXIS)
+
+    def _psum(self, tree):
+        return tree if self.mesh is None else jax.lax.psum(tree, WORLD_AXIS)
+
+    def _world_offset(self, local_worlds: int):
+        """Global index of this device's first world (inside `shard_map`)."""
+        return 0 if self.mesh is None else jax.lax.axis_index(WORLD_AXIS) * local_worlds
+
+    def state_specs(self) -> TrainingState:
+        """PartitionSpecs (a pytree prefix of `TrainingState`): env state split on its world
+        axis, everything else replicated."""
+        rep = PartitionSpec()
+        return TrainingState(params=rep, opt_state=rep, normalizer=rep,
+                             env_state=PartitionSpec(WORLD_AXIS), rng=rep, update=rep)
+
+    def state_shardings(self, ts: TrainingState) -> TrainingState | None:
+        """A `NamedSharding` per leaf of `ts` (None without a mesh): `state_specs`, except that
+        empty leaves (MJX's unused (N, 0) fields) are replicated, as XLA lays them out anyway;
+        init, update and run all return this layout, so a jitted `run` compiles once."""
+        if self.mesh is None:
+            return None
+        replicated = NamedSharding(self.mesh, PartitionSpec())
+        return jax.tree.map(
+            lambda spec, sub: jax.tree.map(
+                lambda x: NamedSharding(self.mesh, spec) if np.size(x) else replicated, sub),
+            self.state_specs(), ts, is_leaf=lambda x: isinstance(x, PartitionSpec))
+
+    def place(self, ts: TrainingState) -> TrainingState:
+        """`ts` laid out on the mesh (e.g. a state restored or built elsewhere), or committed to
+        the default device without one; no copy where it already is. A state of one layout
+        throughout (init's, restore's and run's outputs all alike) keeps a jitted `run` to one
+        compile: jit's cache tells committed from uncommitted arrays."""
+        if self.mesh is None:
+            devices = getattr(jax.tree.leaves(ts)[0], "devices", lambda: jax.devices()[:1])()
+            return jax.device_put(ts, next(iter(devices)))  # where it is, committed
+        return jax.device_put(ts, self.state_shardings(ts))
+
+    def _constrain(self, ts: TrainingState) -> TrainingState:
+        return ts if self.mesh is None else jax.lax.with_sharding_constraint(ts, self.state_shardings(ts))
+
+    def _sharded(self, fn):
+        """`fn(ts) -> (ts, metrics)` run per device under shard_map; without a mesh, `fn`."""
+        if self.mesh is None:
+            return fn
+        specs = self.state_specs()
+        mapped = _shard_map(fn, self.mesh, in_specs=(specs,), out_specs=(specs, PartitionSpec()))
+
+        def run(ts):
+            ts, metrics = mapped(ts)
+            return self._constrain(ts), metrics
+
+        return run
 
     # --- setup -----------------------------------------------------------------------------
     def init(self, rng: jax.Array) -> TrainingState:
@@ -94,7 +212,7 @@ class Trainer:
         mean, std = self.env.obs_normalizer()
         env_keys = jax.random.split(k_env, self.cfg.env.num_worlds)
         env_state = jax.vmap(self.env.reset)(env_keys)
-        return TrainingState(
+        ts = TrainingState(
             params=params,
             opt_state=self.optimizer.init(params),
             normalizer=nets.Normalizer(mean=mean, std=std),
@@ -102,19 +220,29 @@ class Trainer:
             rng=k_next,
             update=jnp.zeros((), jnp.int32),
         )
+        return self._constrain(ts)  # under jit this also splits the resets over the devices
 
-    # --- one update ------------------------------------------------------------------------
+    # --- one update (per device: the worlds of this device) --------------------------------
     def _rollout(self, ts: TrainingState, rng: jax.Array):
-        policy = nets.make_policy(self.networks, ts.normalizer, ts.params, deterministic=False)
+        """T steps of this device's worlds; metrics summed over all worlds (all devices)."""
         step_fn = jax.vmap(self.env.step)
+        local_worlds = ts.env_state.obs.shape[0]
+        offset = self._world_offset(local_worlds)
 
         def one_step(env_state, key):
             obs = env_state.obs
-            action, extras = policy(obs, key)
+            # make_policy's stochastic policy, with the noise of world w drawn as row w of one
+            # (all worlds, A) draw: the same actions whatever the split over devices.
+            mean, log_std = nets.action_distribution(self.networks, ts.normalizer, ts.params, obs)
+            noise = jax.random.normal(key, (local_worlds * self.num_devices,) + mean.shape[1:])
+            if self.mesh is not None:
+                noise = jax.lax.dynamic_slice_in_dim(noise, offset, local_worlds, axis=0)
+            action = mean + jnp.exp(log_std) * noise
+            log_prob = nets.gaussian_log_prob(action, mean, log_std)
             val = nets.value(self.networks, ts.normalizer, ts.params, obs)
             next_state = step_fn(env_state, action)
             transition = Rollout(
-                obs=obs, action=action, log_prob=extras["log_prob"], mean=extras["mean"],
+                obs=obs, action=action, log_prob=log_prob, mean=mean,
                 reward=next_state.reward, value=val, done=next_state.done,
                 truncation=next_state.info["truncation"], final_obs=next_state.info["final_obs"],
             )
@@ -123,7 +251,7 @@ class Trainer:
 
         keys = jax.random.split(rng, self.cfg.train.rollout_steps)
         env_state, (rollout, metrics) = jax.lax.scan(one_step, ts.env_state, keys)
-        return env_state, rollout, jax.tree.map(jnp.sum, metrics)
+        return env_state, rollout, self._psum(jax.tree.map(jnp.sum, metrics))
 
     def _advantages(self, ts: TrainingState, env_state: State, rollout: Rollout):
         ppo = self.cfg.ppo
@@ -138,38 +266,49 @@ class Trainer:
         )
 
     def _learn(self, ts: TrainingState, batch: losses.Batch, rng: jax.Array):
+        """PPO epochs on this device's flat (T * n) batch, time-major; minibatches as
+        `minibatch_indices` orders them, gradients, advantage statistics and KL averaged over
+        the devices."""
         ppo = self.cfg.ppo
+        steps = self.cfg.train.rollout_steps
+        local_worlds = batch.advantage.shape[0] // steps
+        offset = self._world_offset(local_worlds)
         old_log_std = ts.params["log_std"]
         grad_fn = jax.grad(losses.compute_ppo_loss, has_aux=True)
 
-        def minibatch_step(carry, mb: losses.Batch):
+        def minibatch_step(carry, xs):
             params, opt_state = carry
+            mb, adv_stats = xs
             # Eq. (1): the KL between the rollout policy and the current one sets the LR.
             mean, log_std = nets.action_distribution(self.networks, ts.normalizer, params, mb.obs)
-            kl = jnp.mean(losses.diagonal_gaussian_kl(mb.old_mean, old_log_std, mean, log_std))
+            kl = self._pmean(jnp.mean(losses.diagonal_gaussian_kl(mb.old_mean, old_log_std, mean, log_std)))
             lr = losses.adapt_learning_rate(learning_rate(opt_state), kl, ppo)
             opt_state = _set_learning_rate(opt_state, lr)
-            grads, metrics = grad_fn(params, old_log_std, self.networks, ts.normalizer, mb, ppo)
+            grads, metrics = grad_fn(params, old_log_std, self.networks, ts.normalizer, mb, ppo,
+                                     adv_stats)
+            grads = self._pmean(grads)  # every device holds the same share of the minibatch
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             params = optax.apply_updates(params, updates)
             metrics = {**metrics, "ppo/kl": kl, "ppo/grad_norm": optax.global_norm(grads)}
             return (params, opt_state), metrics
 
         def epoch(carry, key):
-            size = batch.advantage.shape[0]
-            perm = jax.random.permutation(key, size)
-            shaped = jax.tree.map(
-                lambda x: x[perm].reshape((ppo.num_minibatches, -1) + x.shape[1:]), batch)
-            return jax.lax.scan(minibatch_step, carry, shaped)
+            idx = minibatch_indices(key, steps, local_worlds, ppo.num_minibatches, offset)
+            shaped = jax.tree.map(lambda x: x[idx], batch)  # (M, B_local, ...)
+            # Advantage normalisation statistics of each whole minibatch (all devices' shards).
+            adv = shaped.advantage
+            adv_mean = self._pmean(jnp.mean(adv, axis=1))
+            adv_var = self._pmean(jnp.mean(jnp.square(adv - adv_mean[:, None]), axis=1))
+            return jax.lax.scan(minibatch_step, carry, (shaped, (adv_mean, jnp.sqrt(adv_var))))
 
         keys = jax.random.split(rng, ppo.num_epochs)
         (params, opt_state), metrics = jax.lax.scan(epoch, (ts.params, ts.opt_state), keys)
-        metrics = jax.tree.map(jnp.mean, metrics)
+        metrics = self._pmean(jax.tree.map(jnp.mean, metrics))
         metrics["ppo/learning_rate"] = learning_rate(opt_state)  # the LR after the update
         return params, opt_state, metrics
 
-    def update(self, ts: TrainingState) -> tuple[TrainingState, dict]:
-        """One PPO update: set k_c, roll out, GAE, epochs of minibatch steps."""
+    def _update(self, ts: TrainingState) -> tuple[TrainingState, dict]:
+        """One update on this device's worlds (inside shard_map with a mesh)."""
         rng, k_roll, k_learn = jax.random.split(ts.rng, 3)
         k_c = curriculum_factor(ts.update, self.cfg.train.num_updates, self.cfg.curriculum)
         env_state = self.env.with_curriculum(ts.env_state, k_c)
@@ -186,7 +325,8 @@ class Trainer:
         return new_ts, metrics
 
     def _summarize(self, sums: dict, rollout: Rollout, k_c) -> dict:
-        steps = rollout.reward.size
+        """Per-update metrics from the step metrics `sums` (summed over all devices' worlds)."""
+        steps = rollout.reward.size * self.num_devices
         episodes = sums["episode/done"]
         per_episode = lambda key: sums[key] / jnp.maximum(episodes, 1.0)
         out = {f"{k}": v / steps for k, v in sums.items() if k.startswith(("reward/", "velocity/"))}
@@ -195,25 +335,67 @@ class Trainer:
             "episode/return": per_episode("episode/return"),
             "episode/length": per_episode("episode/length"),
             "episode/fall_rate": per_episode("episode/fell"),
-            "rollout/reward": jnp.mean(rollout.reward),
+            "rollout/reward": self._pmean(jnp.mean(rollout.reward)),
             "curriculum/k_c": k_c,
         })
         return out
 
+    def update(self, ts: TrainingState) -> tuple[TrainingState, dict]:
+        """One PPO update: set k_c, roll out, GAE, epochs of minibatch steps."""
+        return self._sharded(self._update)(ts)
+
     # --- many updates ----------------------------------------------------------------------
     def run(self, ts: TrainingState, num_updates: int) -> tuple[TrainingState, dict]:
         """`num_updates` updates in one `lax.scan`; metrics stacked per update."""
-        return jax.lax.scan(lambda s, _: self.update(s), ts, None, length=num_updates)
+        scan = lambda s: jax.lax.scan(lambda c, _: self._update(c), s, None, length=num_updates)
+        return self._sharded(scan)(ts)
 
     def train(self, rng: jax.Array) -> tuple[TrainingState, dict]:
         """The whole run (`train.num_updates`) as one pure function of the seed."""
         return self.run(self.init(rng), self.cfg.train.num_updates)
 
 
+def _device_count(cfg: Config) -> tuple[int, int]:
+    """(devices per process, devices in all) for `train.devices`; ConfigError where the machine
+    or the worlds do not allow it."""
+    available = jax.local_device_count()
+    requested = cfg.train.devices
+    if not 0 <= requested <= available:
+        raise ConfigError(
+            f"config key 'train.devices' = {requested}: must be 0 (all local devices) or 1 to "
+            f"{available}, the number of local {jax.local_devices()[0].platform} devices")
+    per_process = requested or available
+    total = per_process * jax.process_count()
+    worlds, steps, minibatches = cfg.env.num_worlds, cfg.train.rollout_steps, cfg.ppo.num_minibatches
+    if worlds % total:
+        raise ConfigError(
+            f"config key 'env.num_worlds' ({worlds}) must be divisible by the number of devices "
+            f"({total}; 'train.devices' = {requested}): set env.num_worlds to a multiple of "
+            f"{total} or train.devices to a divisor of {worlds}")
+    if (worlds // total * steps) % minibatches:
+        raise ConfigError(
+            f"config key 'ppo.num_minibatches' ({minibatches}) must divide each device's batch, "
+            f"num_worlds / devices * rollout_steps = {worlds // total} * {steps} "
+            f"({total} devices; 'train.devices' = {requested})")
+    return per_process, total
+
+
+def make_mesh(cfg: Config) -> Mesh | None:
+    """The 1-D mesh (axis WORLD_AXIS) of `train.devices` devices of every process, in process
+    order (jax.devices() spans all hosts after jax.distributed.initialize()); None for one."""
+    per_process, total = _device_count(cfg)
+    if total == 1:
+        return None
+    devices = [d for p in range(jax.process_count())
+               for d in [d for d in jax.devices() if d.process_index == p][:per_process]]
+    return Mesh(np.array(devices), (WORLD_AXIS,))
+
+
 def make_train(cfg: Config) -> Trainer:
+    mesh = make_mesh(cfg)
     env = make_env(cfg)
     return Trainer(cfg=cfg, env=env, networks=nets.make_networks(env.action_size, cfg.ppo),
-                   optimizer=make_optimizer(cfg.ppo))
+                   optimizer=make_optimizer(cfg.ppo), mesh=mesh)
 
 
 # --- CLI ------------------------------------------------------------------------------------
@@ -242,21 +424,32 @@ def parse_overrides(pairs: list[str]) -> dict[str, str]:
 
 
 def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool = False) -> TrainingState:
-    """Trains `cfg` in `run_dir`, resuming from its latest checkpoint if `resume`."""
+    """Trains `cfg` in `run_dir`, resuming from its latest checkpoint if `resume`.
+
+    With several processes (jax.distributed) every process runs this; only process 0 writes
+    the config and the metrics and prints, while all take part in the (collective) checkpoints.
+    """
     from a1_brax.logger import MetricsLogger
 
     trainer = make_train(cfg)
+    main_process = jax.process_index() == 0
+    quiet = quiet or not main_process
     manager = checkpoint.CheckpointManager(run_dir, keep=cfg.train.keep_checkpoints)
-    ts = jax.jit(trainer.init)(jax.random.PRNGKey(cfg.train.seed))
+    ts = trainer.place(jax.jit(trainer.init)(jax.random.PRNGKey(cfg.train.seed)))
+    if not quiet and trainer.num_devices > 1:
+        print(f"data parallel: {cfg.env.num_worlds // trainer.num_devices} worlds on each of "
+              f"{trainer.num_devices} devices ({jax.process_count()} process(es))", flush=True)
     if resume:
-        ts = manager.restore_latest(ts)
-        print(f"resumed {run_dir} at update {int(ts.update)}", flush=True)
-    else:
+        # Restored with the template's shardings; place() moves only what orbax did not.
+        ts = trainer.place(manager.restore_latest(ts))
+        if main_process:
+            print(f"resumed {run_dir} at update {int(ts.update)}", flush=True)
+    elif main_process:
         checkpoint.write_config(run_dir, cfg)
     total = cfg.train.num_updates
     chunk = cfg.train.updates_per_call
     run_chunk = jax.jit(trainer.run, static_argnums=1, donate_argnums=0)
-    logger = MetricsLogger(run_dir)
+    logger = MetricsLogger(run_dir) if main_process else None
     steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps
     start = time.time()
     done_at_start = int(ts.update)
@@ -267,15 +460,17 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
         metrics = jax.device_get(metrics)
         dt = time.time() - t0
         update = int(ts.update)
-        logger.log_chunk(update - n, metrics, wall_time=time.time() - start,
-                         steps_per_update=steps_per_update, chunk_seconds=dt)
+        if logger is not None:
+            logger.log_chunk(update - n, metrics, wall_time=time.time() - start,
+                             steps_per_update=steps_per_update, chunk_seconds=dt)
         last = {k: float(v[-1]) for k, v in metrics.items()}
         if not quiet:
             print(_progress_line(update, total, time.time() - start, update - done_at_start,
                                  n * steps_per_update / dt, last), flush=True)
         if update % cfg.train.checkpoint_every == 0 or update == total:
             manager.save(ts, cfg)
-    logger.close()
+    if logger is not None:
+        logger.close()
     return ts
 
 
@@ -305,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
     try:
         run_training(cfg, run_dir, resume=args.resume is not None)
-    except checkpoint.CheckpointError as err:
+    except (ConfigError, checkpoint.CheckpointError) as err:  # e.g. train.devices vs the machine
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"done: {run_dir}", flush=True)

@@ -21,6 +21,14 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: hea
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+
+# One persistent compilation cache for the whole session: tests that build equal computations
+# (the same config through the CLI and through a fixture, say) compile them once.
+_CACHE_DIR = os.environ.setdefault("A1_BRAX_TEST_JAX_CACHE", os.path.join(
+    os.environ.get("TMPDIR", "/tmp"), f"a1_brax_jax_cache_{os.getuid()}"))
+jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 import mujoco  # noqa: E402
 from mujoco import mjx  # noqa: E402
 import numpy as np  # noqa: E402

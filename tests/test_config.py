@@ -135,7 +135,7 @@ def test_wrong_type(key, value, words):
         ({"env.num_worlds": 0}, "env.num_worlds"),
         ({"ppo.gamma": 1.5}, "ppo.gamma"),
         ({"env.sim_dt": 0.003}, "env.ctrl_dt"),  # 0.01 is not a whole multiple of 0.003
-        ({"randomization.push_substeps": 3}, "randomization.push_substeps"),  # > 2 substeps
+        ({"randomization.push_duration": 0.02}, "randomization.push_duration"),  # > ctrl_dt
         ({"ppo.num_minibatches": 7}, "ppo.num_minibatches"),  # 100 * 128 % 7 != 0
         ({"task.desired_speed": 0.0}, "task.desired_speed"),
     ],
@@ -220,7 +220,9 @@ def test_reward_coefficients_are_table_1():
         joint_speed=-0.0015, slip=-0.1, work=-0.125, ground_impact=-0.000015, z_acceleration=-2.0,
     )
     for task in TASKS:
-        assert dataclasses.asdict(load_config(task).reward) == pytest.approx(table1)
+        reward = dataclasses.asdict(load_config(task).reward)
+        assert reward.pop("only_positive") is False  # the paper's reward by default
+        assert reward == pytest.approx(table1)
 
 
 def test_ppo_is_table_2():

@@ -334,7 +334,7 @@ def test_pushes_reach_the_torso(forward_env_rand):
     """The push of one substep is the last substep's xfrc_applied (one substep per step here)."""
     bundle = forward_env_rand
     rcfg = bundle.cfg.randomization
-    assert rcfg.push_substeps == 1 and bundle.cfg.env.substeps == 1
+    assert rcfg.push_duration <= bundle.cfg.env.sim_dt and bundle.cfg.env.substeps == 1
     base = bundle.reset(jax.random.PRNGKey(12))
     trunk = bundle.env.robot.trunk_body
     for k_c in (1.0, 0.5):
