@@ -348,8 +348,10 @@ def test_pushes_reach_the_torso(forward_env_rand):
             torques.append(np.linalg.norm(xfrc[trunk, 3:]))
         forces, torques = np.array(forces), np.array(torques)
         on = forces > 0
-        np.testing.assert_allclose(forces[on], k_c * rcfg.push_force, rtol=1e-5)
-        np.testing.assert_allclose(torques[torques > 0], k_c * rcfg.push_torque, rtol=1e-5)
+        # A push shorter than the 5 ms substep is applied for one substep at the same impulse.
+        impulse_scale = rcfg.push_duration / bundle.cfg.env.sim_dt
+        np.testing.assert_allclose(forces[on], k_c * rcfg.push_force * impulse_scale, rtol=1e-5)
+        np.testing.assert_allclose(torques[torques > 0], k_c * rcfg.push_torque * impulse_scale, rtol=1e-5)
         assert 8 <= on.sum() <= 32  # p = 0.5 over 40 steps (|z| < 3.8)
 
 
