@@ -157,7 +157,8 @@ def test_metrics_sum_to_reward(forward_env, forward_env_rand):
         for _, _, new in random_rollout(bundle):
             total = sum(float(new.metrics[f"reward/{t}"]) for t in rewards.TERMS)
             assert total == pytest.approx(float(new.reward), rel=1e-5, abs=1e-6)
-            assert set(k for k in new.metrics if k.startswith("reward/")) == {f"reward/{t}" for t in rewards.TERMS}
+            assert float(new.metrics["reward/total"]) == pytest.approx(total, rel=1e-5, abs=1e-6)
+            assert set(k for k in new.metrics if k.startswith("reward/")) == {f"reward/{t}" for t in rewards.TERMS} | {"reward/total"}
 
 
 def paper_reward_terms(bundle, prev, action, new):
