@@ -431,6 +431,9 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
     """
     from a1_brax.logger import MetricsLogger
 
+    if not resume and (Path(run_dir) / checkpoint.CONFIG_FILE).exists():
+        raise checkpoint.CheckpointError(
+            f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
     trainer = make_train(cfg)
     main_process = jax.process_index() == 0
     quiet = quiet or not main_process

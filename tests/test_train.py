@@ -75,6 +75,8 @@ def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
     assert train.main(["--task", "forward", "--set", "curriculum.schedule=cubic"]) == 2
     assert "allowed values" in capsys.readouterr().err
     assert train.main(["--resume", str(tmp_path / "nowhere")]) == 2
+    assert train.main(args + ["--run-dir", str(run_dir)]) == 2  # never trains over an existing run
+    assert "--resume" in capsys.readouterr().err
 
 
 def test_learns_to_walk_forward_on_the_velocity_signal():
