@@ -74,7 +74,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
     horizon = cfg.env.episode_length
 
     def run(rng):
-        k_reset, k_run = jax.random.split(rng)
+        k_reset, _ = jax.random.split(rng)  # (the split keeps earlier results reproducible)
         state = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
         state = env.with_curriculum(state, 1.0)
         if commands is not None:
