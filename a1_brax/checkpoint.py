@@ -8,6 +8,8 @@ A run directory holds
                      a run killed mid-save keeps its previous checkpoint
   policy.msgpack     the latest policy alone (actor, log-std, normaliser, config), all that
                      evaluation and export need (written atomically)
+  policies/<n>.msgpack  the same for every checkpointed update n (about 1 MB each at 512x512),
+                     kept for good so that any point of a curve can be evaluated
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from a1_brax import networks as nets
 from a1_brax.config import Config, ConfigError, config_from_dict
 
 POLICY_FILE = "policy.msgpack"
+SNAPSHOT_DIR = "policies"
 CONFIG_FILE = "config.json"
 FORMAT_VERSION = 1
 
@@ -76,6 +79,8 @@ class CheckpointManager:
         self._manager.save(step, args=ocp.args.StandardSave(_to_savable(ts)), force=True)
         self._manager.wait_until_finished()
         save_policy(self.run_dir / POLICY_FILE, cfg, ts.params, ts.normalizer, step)
+        (self.run_dir / SNAPSHOT_DIR).mkdir(exist_ok=True)
+        save_policy(snapshot_path(self.run_dir, step), cfg, ts.params, ts.normalizer, step)
 
     def latest_step(self) -> int | None:
         return self._manager.latest_step()
@@ -148,16 +153,25 @@ def load_policy(path: Path) -> tuple[Config, dict, nets.Normalizer, int]:
     return cfg, params, normalizer, int(state["update"])
 
 
+def snapshot_path(run_dir: Path, step: int) -> Path:
+    return Path(run_dir) / SNAPSHOT_DIR / f"{step:06d}.msgpack"
+
+
 def policy_from_checkpoint(run_dir: Path, step: int) -> tuple[Config, dict, nets.Normalizer, int]:
-    """Like `load_policy`, but from the full training checkpoint of update `step` of a run."""
+    """Like `load_policy`, for update `step` of a run: its policy snapshot, or else its full
+    training checkpoint."""
     from a1_brax.train import make_train  # the training state's structure comes from the trainer
 
+    if snapshot_path(run_dir, step).is_file():
+        return load_policy(snapshot_path(run_dir, step))
     cfg = read_config(run_dir)
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, devices=1))  # any machine
     manager = CheckpointManager(run_dir)
     steps = list(manager._manager.all_steps())
     if step not in steps:
-        raise CheckpointError(f"{run_dir} has no checkpoint of update {step} (it has {sorted(steps)})")
+        snapshots = sorted(int(f.stem) for f in (Path(run_dir) / SNAPSHOT_DIR).glob("*.msgpack"))
+        raise CheckpointError(f"{run_dir} has no checkpoint of update {step} (checkpoints: "
+                              f"{sorted(steps)}, policy snapshots: {snapshots})")
     template = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
     try:
         saved = manager._manager.restore(step, args=ocp.args.StandardRestore(_to_savable(template)))

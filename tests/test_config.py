@@ -221,7 +221,7 @@ def test_reward_coefficients_are_table_1():
     )
     for task in TASKS:
         reward = dataclasses.asdict(load_config(task).reward)
-        assert reward.pop("only_positive") is False  # the paper's reward by default
+        assert reward.pop("only_positive") is True  # trained on max(r, 0); reported unclipped
         assert reward == pytest.approx(table1)
 
 
