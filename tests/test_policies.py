@@ -1,0 +1,31 @@
+"""The shipped policies (policies/<task>.msgpack) load, and still walk: a few short episodes at
+full randomisation in native MuJoCo (fast on a CPU), so that a change to the env, the
+observation or the networks that breaks them fails here instead of in a user's hands."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from a1_brax import eval as evaluation, native
+
+POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
+SHIPPED = sorted(POLICY_DIR.glob("*.msgpack"))
+STEPS = 150  # 1.5 s of control at 100 Hz
+
+
+def test_a_policy_is_shipped():
+    assert SHIPPED, f"no policies under {POLICY_DIR}"
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_shipped_policy_walks(path):
+    cfg, env, policy, update = evaluation.load_for_eval(path, None, {"env.episode_length": STEPS})
+    assert cfg.task.name == path.stem, f"{path.name} holds a policy for task {cfg.task.name}"
+    assert update > 0
+    episodes = native.rollout_episodes(env, policy, 4, seed=0)
+    assert np.all(episodes["steps"] <= STEPS)
+    assert episodes["fell"].sum() <= 1, f"{path.stem}: {episodes['fell']} fell within {STEPS} steps"
+    desired = np.abs(episodes["command"]) if cfg.task.kind == "speed" else abs(cfg.task.desired_speed)
+    tracked = episodes["mean_tracked_velocity"] / desired
+    assert np.mean(tracked) > 0.5, f"{path.stem}: tracked velocity / desired = {tracked}"
