@@ -148,12 +148,29 @@ class TrainConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class CommandRangesConfig:
+    """`omni`: uniform ranges [low, high] of the command, torso frame."""
+
+    vx: tuple[float, float]  # m/s
+    vy: tuple[float, float]  # m/s
+    wz: tuple[float, float]  # rad/s
+
+
+@dataclasses.dataclass(frozen=True)
 class TaskConfig:
     name: str
     kind: str
     direction: float
     desired_speed: float
     speed_range: tuple[float, float]
+    # Control steps between two draws of the command within an episode (0: one per episode).
+    resample_every: int
+    # "auto": the task's own command observation (speed: V^, omni: the 3-vector, else none);
+    # "vector": the command as (V_x^, V_y^, W_z^) for any task (an omni policy on a paper task).
+    command_obs: str
+    paper_command_prob: float  # omni: probability that a draw is one of the five paper commands
+    command_ranges: CommandRangesConfig  # omni: the other draws, uniform in these ranges
+    tracking_sigma_sq: float  # omni: sigma^2 of the velocity term's kernels, (m/s)^2 and (rad/s)^2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,12 +187,14 @@ class Config:
         return dataclasses.asdict(self)
 
 
-TASKS = ("forward", "forward_speed", "backward", "turn_cw", "turn_ccw")
+PAPER_TASKS = ("forward", "forward_speed", "backward", "turn_cw", "turn_ccw")
+TASKS = PAPER_TASKS + ("omni",)
 ALLOWED = {
     "env.previous_joints": ("targets", "measured"),
     "curriculum.schedule": ("linear", "power", "constant"),
     "ppo.activation": ("elu", "relu", "tanh", "swish"),
-    "task.kind": ("linear", "speed", "turn"),
+    "task.kind": ("linear", "speed", "turn", "omni"),
+    "task.command_obs": ("auto", "vector"),
     "task.direction": (1.0, -1.0),
 }
 POSITIVE = (
@@ -183,12 +202,12 @@ POSITIVE = (
     "env.ls_iterations", "env.action_scale", "env.arena_half_size", "ppo.learning_rate",
     "ppo.num_epochs", "ppo.num_minibatches", "ppo.kl_target", "train.num_updates",
     "train.rollout_steps", "train.updates_per_call", "train.checkpoint_every",
-    "train.keep_checkpoints", "randomization.push_duration",
+    "train.keep_checkpoints", "randomization.push_duration", "task.tracking_sigma_sq",
 )
 UNIT_INTERVAL = (
     "randomization.push_force_prob", "randomization.push_torque_prob", "ppo.gamma",
     "ppo.gae_lambda", "curriculum.ramp_fraction", "curriculum.k_c0", "curriculum.k_d",
-    "curriculum.constant",
+    "curriculum.constant", "task.paper_command_prob",
 )
 
 
@@ -312,6 +331,13 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key 'task.speed_range' must be [low, high] with 0 <= low < high, got {list(cfg.task.speed_range)}")
     if cfg.task.desired_speed <= 0.0:
         raise ConfigError(f"config key 'task.desired_speed' must be > 0, got {cfg.task.desired_speed}")
+    if cfg.task.resample_every < 0:
+        raise ConfigError(f"config key 'task.resample_every' must be >= 0 (0: never), got {cfg.task.resample_every}")
+    for axis in ("vx", "vy", "wz"):
+        low, high = getattr(cfg.task.command_ranges, axis)
+        if not low <= high:
+            raise ConfigError(f"config key 'task.command_ranges.{axis}' must be [low, high] with low <= high, "
+                              f"got {[low, high]}")
 
 
 def load_config(

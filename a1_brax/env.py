@@ -7,7 +7,8 @@ world lives in `state.info`:
   rng            PRNG key
   k_c            () curriculum factor, set by the trainer (evaluation: 1)
   step           () control steps into the episode
-  command        () desired speed V^ (m/s) or W^ (rad/s) of the episode
+  command        () desired speed V^ (m/s) or W^ (rad/s) of the episode; omni: (3,) the command
+                 (V_x^, V_y^, W_z^) (m/s, m/s, rad/s), redrawn every `task.resample_every` steps
   initial_height () h0, torso height at the episode's start (m)
   last_target    (12,) previous joint-position targets (rad)
   prev_joint_pos (12,) joint positions one control step ago (rad)
@@ -18,8 +19,12 @@ world lives in `state.info`:
   final_obs      (obs,) the observation that ended the episode (before the automatic reset),
                  which the trainer bootstraps from on truncation
 
-Observations are raw (SI units, plus the configured noise); their constant normalisation
+Observations are raw (SI units, plus the configured noise): the 49 values of `OBS_GROUPS`, then
+the command as `tasks.command_observation` writes it (forward_speed: V^, 50 in all; omni, or
+`task.command_obs = "vector"`: (V_x^, V_y^, W_z^), 52). Their constant normalisation
 (`obs_normalizer()`) belongs to the policy, so that a deployed policy takes sensor values.
+Besides the weighted reward terms, the metrics hold `velocity/error_vx`, `_vy`, `_wz`: the
+absolute tracking error of each axis of the command (`tasks.tracking_errors`), for every task.
 
 The step resets a world whose episode ended, inside the jitted step: `state.done` marks the
 transition that ended an episode, and `state.obs` is already the new episode's first observation.
@@ -61,7 +66,7 @@ class A1Env(Env):
     # --- brax Env interface -------------------------------------------------------------------
     @property
     def observation_size(self) -> int:
-        return 50 if tasks.has_command_obs(self.cfg.task) else 49
+        return 49 + tasks.command_obs_size(self.cfg.task)
 
     @property
     def action_size(self) -> int:
@@ -85,6 +90,17 @@ class A1Env(Env):
         """`state` (one world or a batch) with every world's curriculum factor set to `k_c`."""
         k_c = jnp.broadcast_to(jnp.asarray(k_c, jnp.float32), state.info["k_c"].shape)
         return state.replace(info={**state.info, "k_c": k_c})
+
+    def with_command(self, state: State, command) -> State:
+        """`state` (one world or a batch) with every world's command set to `command` (() per
+        world, (3,) for omni), in `info` and in the observation (the command's entries carry no
+        noise), so that the next action already sees it."""
+        command = jnp.broadcast_to(jnp.asarray(command, jnp.float32), state.info["command"].shape)
+        size = tasks.command_obs_size(self.cfg.task)
+        obs = state.obs
+        if size:
+            obs = obs.at[..., -size:].set(tasks.command_observation(self.cfg.task, command))
+        return state.replace(obs=obs, info={**state.info, "command": command})
 
     def step(self, state: State, action: jax.Array) -> State:
         cfg, robot = self.cfg, self.robot
@@ -125,6 +141,7 @@ class A1Env(Env):
             "prev_joint_pos": m.joint_pos,
             "prev_foot_force": jnp.where(finite, m.foot_force, 0.0),
             "episode_return": episode_return,
+            "command": t["command"],
         }
         fresh = self._reset(reset_rng, k_c)
         new_info = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh.info, stepped_info)
@@ -133,6 +150,8 @@ class A1Env(Env):
         new_data = data.where(done, fresh.pipeline_state)  # fresh where done
 
         metrics = {f"reward/{k}": v for k, v in terms.items()}
+        errors = tasks.tracking_errors(cfg.task, m.lin_vel, m.ang_vel, info["command"])
+        metrics.update({f"velocity/error_{axis}": e for axis, e in zip(tasks.COMMAND_AXES, errors)})
         metrics.update({
             "reward/total": reward,
             "episode/done": done.astype(jnp.float32),
@@ -161,9 +180,16 @@ class A1Env(Env):
         """Observation, reward terms and episode end of one world after its physics step.
 
         Shared by the MJX step and the native-MuJoCo evaluation (native.py). Non-finite values
-        are zeroed here and flagged (`finite` False), which terminates the episode.
+        are zeroed here and flagged (`finite` False), which terminates the episode. The reward
+        uses `info["command"]`; "command" is the next step's (redrawn after every
+        `task.resample_every` steps), which the observation carries.
         """
         cfg = self.cfg
+        command = info["command"]
+        if cfg.task.resample_every > 0:  # (the split only then: the paper tasks' noise stays as it was)
+            rng, k_cmd = jax.random.split(rng)
+            resample = (info["step"] + 1) % cfg.task.resample_every == 0
+            command = jnp.where(resample, tasks.sample_command(cfg.task, k_cmd), command)
         reward_inputs = rewards.RewardInputs(
             k_c=info["k_c"],
             command=info["command"],
@@ -184,7 +210,7 @@ class A1Env(Env):
         )
         terms = rewards.compute_rewards(reward_inputs, cfg.task, cfg.reward)
         reward = sum(terms.values())
-        obs = self._observation(m, target, prev_joint_pos, info["command"], rng)
+        obs = self._observation(m, target, prev_joint_pos, command, rng)
         finite = finite_state & jnp.all(jnp.isfinite(obs)) & jnp.isfinite(reward)
         terminated = self._fell(m) | ~finite
         truncated = ~terminated & (
@@ -199,6 +225,7 @@ class A1Env(Env):
             "finite": finite,
             "terminated": terminated,
             "truncated": truncated,
+            "command": command,
         }
 
     # --- helpers ------------------------------------------------------------------------------
@@ -230,11 +257,12 @@ class A1Env(Env):
             means.append(np.asarray(mean[name], np.float32).reshape(size))
             stds.append(np.full(size, getattr(env.obs_scale, name), np.float32))
             noises.append(np.full(size, getattr(env.obs_noise, name), np.float32))
-        if tasks.has_command_obs(self.cfg.task):
-            low, high = self.cfg.task.speed_range
-            means.append(np.array([0.5 * (low + high)], np.float32))
-            stds.append(np.array([env.obs_scale.command], np.float32))
-            noises.append(np.zeros(1, np.float32))
+        size = tasks.command_obs_size(self.cfg.task)
+        if size:  # the speed task's V^: centred on its range; the 3-vector: on zero
+            centre = 0.5 * sum(self.cfg.task.speed_range) if size == 1 else 0.0
+            means.append(np.full(size, centre, np.float32))
+            stds.append(np.full(size, env.obs_scale.command, np.float32))
+            noises.append(np.zeros(size, np.float32))
         return (jnp.asarray(np.concatenate(means)), jnp.asarray(np.concatenate(stds)),
                 jnp.asarray(np.concatenate(noises)))
 
@@ -256,8 +284,7 @@ class A1Env(Env):
             m.ang_vel,  # 3
             m.foot_contact,  # 4
         ]
-        if tasks.has_command_obs(self.cfg.task):
-            parts.append(command[None])  # 1
+        parts.append(tasks.command_observation(self.cfg.task, command))  # 0, 1 or 3
         raw = jnp.concatenate(parts)
         return raw + self._obs_noise * jax.random.normal(rng, raw.shape)
 
@@ -298,7 +325,8 @@ class A1Env(Env):
         metrics = {f"reward/{k}": jnp.zeros(()) for k in rewards.TERMS}
         metrics.update({k: jnp.zeros(()) for k in ("reward/total",
             "episode/done", "episode/fell", "episode/return", "episode/length",
-            "velocity/tracked", "velocity/forward", "velocity/yaw_rate", "torso/x", "torso/y")})
+            "velocity/tracked", "velocity/forward", "velocity/yaw_rate", "torso/x", "torso/y",
+            *(f"velocity/error_{axis}" for axis in tasks.COMMAND_AXES))})
         return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 
 

@@ -28,7 +28,7 @@ class RewardInputs:
     """Everything the terms read. Shapes are for one world."""
 
     k_c: jax.Array  # () curriculum factor
-    command: jax.Array  # () desired speed V^ (m/s) or W^ (rad/s)
+    command: jax.Array  # () desired speed V^ (m/s) or W^ (rad/s); omni: (3,) (V_x^, V_y^, W_z^)
     torso_height: jax.Array  # () h, m
     initial_height: jax.Array  # () h0, m
     lin_vel: jax.Array  # (3,) torso frame, m/s

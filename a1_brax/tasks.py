@@ -1,4 +1,4 @@
-"""The paper's five tasks as data: which velocity is rewarded, in which direction, how fast.
+"""The tasks as data: which velocity is rewarded, in which direction, how fast.
 
 `linear` (forward, backward): r_velocity = clip(V_x * D / V_x^, 0, 1),
                                r_transverse_rotation = k_c * (V_y^2 + W_z^2).
@@ -6,26 +6,76 @@
                                V_x^ sampled per episode and appended to the observation.
 `turn` (turn_cw, turn_ccw):    r_velocity = clip(W_z * D / W_z^, 0, 1),
                                r_transverse_rotation = k_c * (V_x^2 + V_y^2).
+`omni`:                        the command c = (V_x^, V_y^, W_z^) (3,), drawn per episode and every
+                               `resample_every` steps (`sample_command`), appended to the observation;
+                               r_velocity = exp(-|v_xy - c_xy|^2 / s2) * exp(-(W_z - c_z)^2 / s2),
+                               s2 = `tracking_sigma_sq`; r_transverse_rotation = k_c * (W_x^2 + W_y^2).
+The paper tasks' command is a scalar (V^ or W^); `command_vector` writes any task's command as the
+omni 3-vector (forward: (V^, 0, 0), backward: (-V^, 0, 0), turn_cw: (0, 0, -W^), ...).
 Velocities are the torso's, in the torso frame (m/s, rad/s).
 """
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
-from a1_brax.config import TaskConfig
+from a1_brax.config import PAPER_TASKS, TaskConfig, load_config
 
 MIN_DESIRED_SPEED = 0.05  # guards the division by V^ when a sampled target is near zero
+COMMAND_AXES = ("vx", "vy", "wz")  # the omni command's components: V_x^, V_y^ (m/s), W_z^ (rad/s)
 
 
-def has_command_obs(task: TaskConfig) -> bool:
-    """Whether the target speed is part of the observation (the 50th dimension)."""
-    return task.kind == "speed"
+def command_obs_size(task: TaskConfig) -> int:
+    """How many observations the command takes: 3 (omni, or `command_obs = "vector"`), 1 (the
+    speed task's V^, the 50th dimension) or 0."""
+    if task.kind == "omni" or task.command_obs == "vector":
+        return 3
+    return 1 if task.kind == "speed" else 0
+
+
+def command_vector(task: TaskConfig, command: jax.Array) -> jax.Array:
+    """(..., 3) the command as (V_x^, V_y^, W_z^); `command` (...,) for a paper task, (..., 3) for omni."""
+    command = jnp.asarray(command, jnp.float32)
+    if task.kind == "omni":
+        return command
+    signed, zero = task.direction * command, jnp.zeros_like(command)
+    parts = (zero, zero, signed) if task.kind == "turn" else (signed, zero, zero)
+    return jnp.stack(parts, axis=-1)
+
+
+def command_observation(task: TaskConfig, command: jax.Array) -> jax.Array:
+    """(..., command_obs_size) the command as the observation carries it."""
+    size = command_obs_size(task)
+    if size == 3:
+        return command_vector(task, command)
+    return jnp.asarray(command, jnp.float32)[..., None][..., :size]
+
+
+@functools.cache
+def paper_tasks() -> tuple[TaskConfig, ...]:
+    """The five paper tasks as `configs/<task>.toml` define them (omni draws their commands)."""
+    return tuple(load_config(name).task for name in PAPER_TASKS)
+
+
+def _sample_omni(task: TaskConfig, rng: jax.Array) -> jax.Array:
+    k_mix, k_pick, k_paper, k_uniform = jax.random.split(rng, 4)
+    paper = jnp.stack([command_vector(t, sample_command(t, k_paper)) for t in paper_tasks()])
+    paper = paper[jax.random.randint(k_pick, (), 0, len(paper))]
+    ranges = jnp.asarray([getattr(task.command_ranges, axis) for axis in COMMAND_AXES], jnp.float32)
+    uniform = jax.random.uniform(k_uniform, (3,), minval=ranges[:, 0], maxval=ranges[:, 1])
+    return jnp.where(jax.random.uniform(k_mix) < task.paper_command_prob, paper, uniform)
 
 
 def sample_command(task: TaskConfig, rng: jax.Array) -> jax.Array:
-    """() the episode's desired speed: sampled in `speed_range` for `speed`, else fixed."""
+    """The episode's command: () V^ sampled in `speed_range` for `speed`, fixed for `linear` and
+    `turn`; (3,) for `omni`: with probability `paper_command_prob` one of the five paper tasks'
+    (each equally likely, forward_speed's V^ drawn as that task draws it), else uniform in
+    `command_ranges`."""
+    if task.kind == "omni":
+        return _sample_omni(task, rng)
     if task.kind == "speed":
         low, high = task.speed_range
         return jax.random.uniform(rng, (), minval=low, maxval=high)
@@ -34,6 +84,10 @@ def sample_command(task: TaskConfig, rng: jax.Array) -> jax.Array:
 
 def velocity_reward(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array, command: jax.Array):
     """() r_velocity, unweighted, in [0, 1]."""
+    if task.kind == "omni":
+        planar = jnp.sum((lin_vel[:2] - command[:2]) ** 2)
+        yaw = (ang_vel[2] - command[2]) ** 2
+        return jnp.exp(-planar / task.tracking_sigma_sq) * jnp.exp(-yaw / task.tracking_sigma_sq)
     desired = jnp.maximum(command, MIN_DESIRED_SPEED)
     if task.kind == "linear":
         return jnp.clip(lin_vel[0] * task.direction / desired, 0.0, 1.0)
@@ -43,14 +97,24 @@ def velocity_reward(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array, co
 
 
 def transverse_rotation(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array) -> jax.Array:
-    """() the squared velocities the task does not want (before k_c)."""
+    """() the squared velocities the task does not want (before k_c); omni tracks every planar
+    velocity, so only the roll and pitch rates are unwanted."""
+    if task.kind == "omni":
+        return ang_vel[0] ** 2 + ang_vel[1] ** 2
     if task.kind == "turn":
         return lin_vel[0] ** 2 + lin_vel[1] ** 2
     return lin_vel[1] ** 2 + ang_vel[2] ** 2
 
 
 def tracked_velocity(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array) -> jax.Array:
-    """() the velocity the task commands, signed along D: V_x*D (m/s) or W_z*D (rad/s)."""
+    """() the velocity the task commands, signed along D: V_x*D (m/s) or W_z*D (rad/s); omni: V_x
+    (its tracking is in `tracking_errors`)."""
     if task.kind == "turn":
         return ang_vel[2] * task.direction
     return lin_vel[0] * task.direction
+
+
+def tracking_errors(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array, command: jax.Array) -> jax.Array:
+    """(3,) |V_x - V_x^|, |V_y - V_y^| (m/s), |W_z - W_z^| (rad/s) against `command_vector`."""
+    measured = jnp.stack([lin_vel[0], lin_vel[1], ang_vel[2]])
+    return jnp.abs(measured - command_vector(task, command))
