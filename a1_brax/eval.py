@@ -7,11 +7,18 @@
 Every episode runs the deterministic policy for up to `env.episode_length` steps with full
 randomisation and pushes (k_c = 1), all episodes in parallel in one jitted rollout. Only each
 world's first episode counts.
+
+An omni policy (configs/omni.toml) runs on any task: `--task forward` evaluates it with forward's
+reward, termination and metrics, its observation carrying forward's command as the 3-vector
+(V^, 0, 0) (`task.command_obs = "vector"`), so that its row compares with the specialist's. A
+specialist is refused on another task. Every row also reports the mean absolute tracking error
+of each command axis (V_x, V_y in m/s, W_z in rad/s).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -20,8 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import checkpoint, networks as nets, rewards
-from a1_brax.config import Config, ConfigError, available_tasks, with_overrides
+from a1_brax import checkpoint, networks as nets, rewards, tasks
+from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.env import A1Env, make_env
 
 PAPER_TABLE3 = {  # mean, std (the paper's Table 3)
@@ -33,19 +40,30 @@ PAPER_TABLE3 = {  # mean, std (the paper's Table 3)
 SWEEP_SPEEDS = tuple(np.round(np.arange(0.1, 1.01, 0.1), 2))  # m/s, Fig. 4's range
 
 
+def omni_on_task(cfg: Config, task: str) -> Config:
+    """An omni policy's config acting in `task`: that task's section of configs/<task>.toml
+    (its command and velocity reward), the command observed as the 3-vector; the rest (physics,
+    episode end, reward weights, observation scales, network) is the policy's."""
+    return with_overrides(dataclasses.replace(cfg, task=load_config(task).task), {"task.command_obs": "vector"})
+
+
 def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None,
                   step: int | None = None):
     """(cfg, env, policy, update) of a saved policy: its config (with `overrides`), the env it
     acts in, the deterministic `policy(obs, rng) -> (action, extras)` and the update it was saved
-    at. `task`, if given, must match the policy's task. With `step`, the policy comes from the
-    run's full checkpoint of that update instead of its latest `policy.msgpack`."""
+    at. `task`, if given, must be the policy's task, unless the policy is omni's (`omni_on_task`).
+    With `step`, the policy comes from the run's full checkpoint of that update instead of its
+    latest `policy.msgpack`."""
     if step is None:
         cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
     else:
         cfg, params, normalizer, update = checkpoint.policy_from_checkpoint(checkpoint_path, step)
     if task is not None and task != cfg.task.name:
-        raise checkpoint.CheckpointError(
-            f"{checkpoint_path} holds a policy for task '{cfg.task.name}', not '{task}'")
+        if cfg.task.kind != "omni":
+            raise checkpoint.CheckpointError(
+                f"{checkpoint_path} holds a policy for task '{cfg.task.name}', not '{task}' "
+                "(only an omni policy runs on another task)")
+        cfg = omni_on_task(cfg, task)
     cfg = with_overrides(cfg, overrides or {})
     env = make_env(cfg)
     obs_size = int(np.asarray(normalizer.mean).shape[0])
@@ -68,7 +86,9 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
     """Runs `num_episodes` worlds to their first episode end (or the time limit) at k_c = 1.
 
     Returns per-episode numpy arrays: return, discounted_return, steps, fell, distance_x,
-    distance_y, mean tracked velocity, and per-term reward sums.
+    distance_y, mean tracked velocity, mean absolute tracking error per command axis
+    (`tracking_error_vx`, `_vy`, `_wz`), and per-term reward sums. `commands` (num_episodes,)
+    or (num_episodes, 3) replaces the sampled first commands.
     """
     cfg = env.cfg
     horizon = cfg.env.episode_length
@@ -78,7 +98,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
         state = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
         state = env.with_curriculum(state, 1.0)
         if commands is not None:
-            state = state.replace(info={**state.info, "command": jnp.asarray(commands, jnp.float32)})
+            state = env.with_command(state, commands)
         start_xy = state.pipeline_state.qpos[:, :2]
         zeros = jnp.zeros(num_episodes)
         acc = {
@@ -86,6 +106,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
             "steps": zeros, "fell": zeros, "tracked_velocity_sum": zeros,
             "x": start_xy[:, 0], "y": start_xy[:, 1],
             **{f"reward/{k}": zeros for k in rewards.TERMS},
+            **{f"error_sum_{axis}": zeros for axis in tasks.COMMAND_AXES},
         }
 
         def body(carry, t):
@@ -105,6 +126,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
             new["y"] = jnp.where(alive, state.metrics["torso/y"], acc["y"])
             for k in rewards.TERMS:
                 new[f"reward/{k}"] = acc[f"reward/{k}"] + a * state.metrics[f"reward/{k}"]
+            for axis in tasks.COMMAND_AXES:
+                new[f"error_sum_{axis}"] = acc[f"error_sum_{axis}"] + a * state.metrics[f"velocity/error_{axis}"]
             new["alive"] = alive & (state.done == 0)
             return (state, new), None
 
@@ -117,6 +140,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
     out = jax.device_get(jax.jit(run)(jax.random.PRNGKey(seed)))
     out = {k: np.asarray(v) for k, v in out.items() if k not in ("alive", "x", "y")}
     out["mean_tracked_velocity"] = out.pop("tracked_velocity_sum") / np.maximum(out["steps"], 1)
+    for axis in tasks.COMMAND_AXES:
+        out[f"tracking_error_{axis}"] = out.pop(f"error_sum_{axis}") / np.maximum(out["steps"], 1)
     return out
 
 
@@ -135,8 +160,10 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
         "return": mean_std(episodes["return"]),
         "steps": mean_std(steps),
         "falls": int(episodes["fell"].sum()),
-        "desired_velocity": float(cfg.task.desired_speed) if cfg.task.kind != "speed" else None,
+        "command_obs": cfg.task.command_obs,
+        "desired_velocity": float(cfg.task.desired_speed) if cfg.task.kind in ("linear", "turn") else None,
         "tracked_velocity": mean_std(episodes["mean_tracked_velocity"]),
+        "tracking_error": {axis: mean_std(episodes[f"tracking_error_{axis}"]) for axis in tasks.COMMAND_AXES},
         "distance_x": mean_std(episodes["distance_x"]),
         "reward_terms_per_step": {
             k: float(np.sum(episodes[f"reward/{k}"]) / max(np.sum(steps), 1)) for k in rewards.TERMS},
@@ -144,17 +171,21 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
 
 
 def markdown_rows(rows: list[dict], compare_paper: bool) -> str:
-    lines = ["| task | engine | episodes | discounted return | return | steps | falls | tracked velocity |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| task | engine | episodes | discounted return | return | steps | falls | tracked velocity "
+             "| abs. error V_x / V_y / W_z |",
+             "|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda d, p=0: f"{d['mean']:.{p}f} ± {d['std']:.{p}f}"
     for r in rows:
-        lines.append(f"| {r['task']} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
-                     f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {fmt(r['tracked_velocity'], 2)} |")
+        errors = " / ".join(f"{r['tracking_error'][axis]['mean']:.2f}" for axis in tasks.COMMAND_AXES)
+        task = f"{r['task']} (3-vector command)" if r["command_obs"] == "vector" else r["task"]  # omni_on_task
+        lines.append(f"| {task} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
+                     f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {fmt(r['tracked_velocity'], 2)} "
+                     f"| {errors} |")
     for task in dict.fromkeys(r["task"] for r in rows):
         paper = PAPER_TABLE3.get(task)
         if compare_paper and paper:
             lines.append(f"| {task} | paper (Raisim) | 100 | {paper['return'][0]} ± {paper['return'][1]} | "
-                         f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - |")
+                         f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - | - |")
     return "\n".join(lines) + "\n"
 
 
@@ -200,7 +231,7 @@ def _plot_sweep(table: list[dict], out_dir: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
-    parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (checked against the policy)")
+    parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (checked against the policy; an omni policy runs on any)")
     parser.add_argument("--checkpoint", type=Path, required=True, help="run directory or policy.msgpack")
     parser.add_argument("--step", type=int, default=None,
                         help="evaluate the run's checkpoint of this update (default: its latest policy)")
@@ -227,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / "eval"
     out_dir.mkdir(parents=True, exist_ok=True)
-    print(f"evaluating {cfg.task.name} (policy after {update} updates) on {jax.devices()[0]}: "
+    seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
+    print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on {jax.devices()[0]}: "
           f"{args.episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
     rows = []
     if args.engine in ("mjx", "both"):

@@ -12,7 +12,8 @@ normalisation baked in, built node by node with `onnx.helper` from the saved num
     action = x @ W_out + b_out                                 # Gemm
 
 Input ``obs``: float32 [batch, obs_size] (batch is dynamic), *raw* sensor values in SI units,
-laid out as `a1_brax.env.OBS_GROUPS` (49 values; `forward_speed` appends the target speed, 50):
+laid out as `a1_brax.env.OBS_GROUPS` (49 values; `forward_speed` appends the target speed, 50;
+`omni` the command (V_x^, V_y^, W_z^), 52):
 
     torso_height (1)     m, torso (trunk frame origin) height above the floor
     roll_pitch (2)       rad, torso roll and pitch (ZYX Euler angles)
@@ -25,6 +26,7 @@ laid out as `a1_brax.env.OBS_GROUPS` (49 values; `forward_speed` appends the tar
     ang_vel (3)          rad/s, torso angular velocity in the torso frame
     contacts (4)         1.0 where a foot's normal force exceeds 1 N, else 0.0 (FR, FL, RR, RL)
     command (1)          m/s, desired forward speed (forward_speed only)
+    command (3)          m/s, m/s, rad/s, commanded torso velocity V_x^, V_y^, W_z^ (omni only)
 
 Output ``action``: float32 [batch, 12], raw action units (not radians). The robot-side runtime
 turns it into joint-position targets exactly as the environment does (`A1Env._action_to_target`):
@@ -76,7 +78,10 @@ OBS_UNITS = {
     "lin_vel": ("m/s", "torso linear velocity in the torso frame (x forward, y left, z up)"),
     "ang_vel": ("rad/s", "torso angular velocity in the torso frame"),
     "contacts": ("1", "1.0 where the foot's normal force exceeds 1 N, else 0.0"),
-    "command": ("m/s", "desired forward speed of the episode"),
+}
+COMMAND_UNITS = {  # by the command's size (tasks.command_obs_size): units, meaning, element names
+    1: ("m/s", "desired forward speed of the episode", ["v_x"]),
+    3: ("m/s, m/s, rad/s", "commanded torso velocity (V_x^, V_y^, W_z^), torso frame", ["v_x", "v_y", "w_z"]),
 }
 
 
@@ -111,20 +116,23 @@ def actor_layers(cfg: Config, params: dict, obs_size: int) -> list[tuple[np.ndar
 
 def obs_layout(cfg: Config) -> list[dict[str, Any]]:
     """The observation groups in order: name, start, size, units, meaning, element names."""
-    groups = list(OBS_GROUPS) + ([("command", 1)] if tasks.has_command_obs(cfg.task) else [])
+    command_size = tasks.command_obs_size(cfg.task)
+    groups = list(OBS_GROUPS) + ([("command", command_size)] if command_size else [])
     per_joint = [j.removesuffix("_joint") for j in JOINTS]
     elements = {
         "torso_height": ["z"], "roll_pitch": ["roll", "pitch"], "joint_pos": per_joint,
         "joint_vel": per_joint, "previous_joints": per_joint, "lin_vel": ["x", "y", "z"],
-        "ang_vel": ["x", "y", "z"], "contacts": list(LEGS), "command": ["v_x"],
+        "ang_vel": ["x", "y", "z"], "contacts": list(LEGS),
     }
     previous = ("joint targets sent at the previous control step (after clipping; the standing pose "
                 "at the episode's first step)" if cfg.env.previous_joints == "targets"
                 else "joint angles measured one control step ago")
     out, start = [], 0
     for name, size in groups:
-        units, meaning = OBS_UNITS[name]
-        names = elements[name]
+        if name == "command":
+            units, meaning, names = COMMAND_UNITS[size]
+        else:
+            (units, meaning), names = OBS_UNITS[name], elements[name]
         assert len(names) == size, (name, size)
         out.append({"name": name, "start": start, "size": size, "units": units,
                     "meaning": meaning or previous, "elements": [f"{name}/{e}" for e in names]})
@@ -307,7 +315,7 @@ def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: i
         raise ExportError(f"--check-samples must be >= 1, got {check_samples}")
     cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
     obs_size = int(np.asarray(normalizer.mean).shape[0])
-    expected_obs = 50 if tasks.has_command_obs(cfg.task) else 49
+    expected_obs = sum(size for _, size in OBS_GROUPS) + tasks.command_obs_size(cfg.task)
     if obs_size != expected_obs:
         raise checkpoint.CheckpointError(
             f"{checkpoint_path}: policy takes {obs_size} observations, task '{cfg.task.name}' gives {expected_obs}")

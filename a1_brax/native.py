@@ -1,8 +1,8 @@
 """The same episodes in native MuJoCo (the C engine, on the CPU) instead of MJX.
 
 Physics runs in `mujoco.mj_step`, one `MjData` (and one randomised `MjModel`) per episode; the
-PD law, pushes, observation, reward terms and episode end are the environment's own
-(`A1Env.transition`, jitted and vmapped over episodes), fed with measurements read off the native
+PD law, pushes, observation, reward terms, episode end and command redraws (omni) are the
+environment's own (`A1Env.transition`, jitted and vmapped over episodes), fed with measurements read off the native
 data the way `robot.measure` reads them off `mjx.Data`. So a policy that only works through MJX
 artefacts shows up as a gap between the two engines' rows.
 """
@@ -113,6 +113,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
     alive = np.ones(n, bool)
     acc = {k: np.zeros(n) for k in ("return", "discounted_return", "steps", "fell", "tracked_velocity_sum")}
     acc.update({f"reward/{k}": np.zeros(n) for k in rewards.TERMS})
+    acc.update({f"error_sum_{axis}": np.zeros(n) for axis in tasks.COMMAND_AXES})
     start_xy = np.stack([d.qpos[:2].copy() for d in datas])
     last_xy = start_xy.copy()
     rng = k_run
@@ -136,17 +137,23 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
         acc["discounted_return"] += a * gamma**t * out["reward"]
         acc["steps"] += a
         acc["tracked_velocity_sum"] += a * np.asarray(_tracked(env, m))
+        errors = np.asarray(_errors(env, m, info["command"]))
         for k in rewards.TERMS:
             acc[f"reward/{k}"] += a * out["terms"][k]
+        for i, axis in enumerate(tasks.COMMAND_AXES):
+            acc[f"error_sum_{axis}"] += a * errors[:, i]
         last_xy = np.where(alive[:, None], np.asarray(m.torso_xy), last_xy)
         ended = out["terminated"] | out["truncated"]
         acc["fell"] = np.where(alive, out["terminated"], acc["fell"])
         alive = alive & ~ended
-        info = {**info, "step": info["step"] + 1, "prev_foot_force": np.asarray(m.foot_force, np.float32)}
+        info = {**info, "step": info["step"] + 1, "prev_foot_force": np.asarray(m.foot_force, np.float32),
+                "command": out["command"]}
         obs = out["obs"]
         if not alive.any():
             break
     acc["mean_tracked_velocity"] = acc.pop("tracked_velocity_sum") / np.maximum(acc["steps"], 1)
+    for axis in tasks.COMMAND_AXES:
+        acc[f"tracking_error_{axis}"] = acc.pop(f"error_sum_{axis}") / np.maximum(acc["steps"], 1)
     acc["distance_x"] = last_xy[:, 0] - start_xy[:, 0]
     acc["distance_y"] = last_xy[:, 1] - start_xy[:, 1]
     acc["command"] = np.asarray(info["command"])
@@ -155,3 +162,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
 
 def _tracked(env: A1Env, m: Measurements):
     return jax.vmap(lambda lv, av: tasks.tracked_velocity(env.cfg.task, lv, av))(m.lin_vel, m.ang_vel)
+
+
+def _errors(env: A1Env, m: Measurements, command):
+    """(n, 3) absolute tracking errors of the step (`tasks.tracking_errors`)."""
+    return jax.vmap(lambda lv, av, c: tasks.tracking_errors(env.cfg.task, lv, av, c))(m.lin_vel, m.ang_vel, command)
