@@ -157,6 +157,12 @@ def roll_pitch(quat: jax.Array) -> jax.Array:
     return jnp.array([roll, pitch])
 
 
+def yaw(quat: jax.Array) -> jax.Array:
+    """() heading (rad, in (-pi, pi], ZYX Euler angle about the world z) of a (w, x, y, z) quaternion."""
+    w, x, y, z = quat
+    return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Measurements:

@@ -1,0 +1,269 @@
+"""Go to goal: a pursuit law turns the torso pose and the current waypoint into an omni command.
+
+    python -m a1_brax.navigate --checkpoint OMNI_RUN_OR_POLICY --waypoints "2,0 2,2 0,2"
+        [--trials 20] [--max-steps 3000] [--seed 0] [--out DIR] [--video FILE.mp4] [--engine mjx]
+
+The pursuit law (`pursuit_command`), for the torso at (x, y) with heading yaw (from the MJX
+state) and the current waypoint (x_w, y_w) at distance d:
+
+    e    = wrap(atan2(y_w - y, x_w - x) - yaw)                  heading error, rad in [-pi, pi)
+    W_z^ = clip(k_yaw * e, -w_max, w_max)                        rad/s
+    V_x^ = v_max * max(cos e, 0) * min(1, d / slow_radius)       m/s
+    V_y^ = 0
+
+so the robot turns on the spot while the waypoint is abeam or behind, walks towards it as it
+comes ahead, and slows down within slow_radius. A waypoint counts as reached within
+reach_radius m, and the next one becomes the target; after the last, the command is zero.
+Waypoints are given in the robot's start frame (start at the origin, facing +x).
+
+Every trial runs the omni policy (deterministic) with full randomisation and pushes (k_c = 1);
+the command is written into the state (`A1Env.with_command`: `info["command"]` and the
+observation) before each step, and the env's own redraws are off (`task.resample_every = 0`).
+All trials run in one jitted `lax.scan` over control steps, vmapped over trials. A trial ends
+where it falls, or where it leaves the box |x|, |y| <= max |waypoint coordinate| + ARENA_MARGIN
+(the env's arena, set so). Output (JSON, Markdown, a PNG of the paths; default `<checkpoint dir>/navigate`):
+reach rate (fraction of trials that reached every waypoint), per waypoint the fraction of trials
+that reached it and the mean / std time from the start until they did (s), and the falls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from a1_brax import checkpoint
+from a1_brax.config import ConfigError
+from a1_brax.env import A1Env
+from a1_brax.robot import yaw
+
+ARENA_MARGIN = 5.0  # m: a trial ends once |x| or |y| exceeds the farthest waypoint coordinate by this
+
+
+@dataclasses.dataclass(frozen=True)
+class PursuitGains:
+    """The pursuit law's constants; the speeds lie inside omni's training ranges (configs/base.toml)."""
+
+    v_max: float = 0.8  # m/s, top forward speed (the paper's forward task)
+    w_max: float = 1.0  # rad/s, top yaw rate (the paper's turning tasks)
+    k_yaw: float = 2.0  # rad/s per rad of heading error
+    slow_radius: float = 0.5  # m, the forward speed falls linearly to zero within it
+    reach_radius: float = 0.3  # m, a waypoint this close is reached
+
+    def __post_init__(self):
+        for field in dataclasses.fields(self):
+            if not getattr(self, field.name) > 0:
+                raise ConfigError(f"pursuit gain '{field.name}' must be > 0, got {getattr(self, field.name)!r}")
+
+
+def wrap_angle(angle: jax.Array) -> jax.Array:
+    """Angle(s) in rad wrapped to [-pi, pi)."""
+    return (angle + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def pursuit_command(pose: jax.Array, waypoint: jax.Array, gains: PursuitGains) -> jax.Array:
+    """(3,) the omni command (V_x^, V_y^, W_z^) (m/s, m/s, rad/s) towards `waypoint` (2,) m from
+    the torso pose (x, y, yaw) (3,) (m, m, rad), both in the world frame."""
+    delta = waypoint - pose[:2]
+    heading_error = wrap_angle(jnp.arctan2(delta[1], delta[0]) - pose[2])
+    w_z = jnp.clip(gains.k_yaw * heading_error, -gains.w_max, gains.w_max)
+    slow = jnp.minimum(1.0, jnp.linalg.norm(delta) / gains.slow_radius)
+    v_x = gains.v_max * jnp.maximum(jnp.cos(heading_error), 0.0) * slow
+    return jnp.stack([v_x, jnp.zeros_like(v_x), w_z])
+
+
+def torso_pose(qpos: jax.Array) -> jax.Array:
+    """(3,) x, y (m) and yaw (rad) of the torso from one world's qpos."""
+    quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
+    return jnp.stack([qpos[0], qpos[1], yaw(quat)])
+
+
+def _rotation(angle: jax.Array) -> jax.Array:
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return jnp.array([[c, -s], [s, c]])
+
+
+def parse_waypoints(text: str) -> np.ndarray:
+    """(K, 2) waypoints (m) from "x,y x,y ..."; ValueError naming the bad entry."""
+    points = []
+    for item in text.split():
+        try:
+            x, y = (float(v) for v in item.split(","))
+        except ValueError:
+            raise ValueError(f"waypoint '{item}' is not 'x,y' (metres, e.g. \"2,0 2,2\")") from None
+        points.append((x, y))
+    if not points:
+        raise ValueError("no waypoints given (e.g. --waypoints \"2,0 2,2 0,2\")")
+    return np.array(points, np.float64)
+
+
+def run_trials(env: A1Env, policy, waypoints: np.ndarray, trials: int, max_steps: int,
+               gains: PursuitGains = PursuitGains(), seed: int = 0, keep_qpos: bool = False) -> dict:
+    """Runs `trials` worlds for `max_steps` control steps towards `waypoints` (K, 2) (start frame).
+
+    Returns numpy arrays: reached_at (trials, K) the control step after which each waypoint was
+    reached (-1: never), fell (trials,), path (trials, max_steps + 1, 2) m in the start frame
+    and, with `keep_qpos`, qpos (trials, max_steps, nq); both stop moving where a trial ends.
+    """
+    num_waypoints = len(waypoints)
+    local = jnp.asarray(waypoints, jnp.float32)
+
+    def trial(rng):
+        state = env.with_curriculum(env.reset(rng), 1.0)
+        start = torso_pose(state.pipeline_state.qpos)
+        to_world = _rotation(start[2])
+        targets = start[:2] + local @ to_world.T  # (K, 2) world frame
+
+        def body(carry, t):
+            state, target, alive, reached_at, xy, frame = carry
+            waypoint = targets[jnp.minimum(target, num_waypoints - 1)]
+            command = pursuit_command(torso_pose(state.pipeline_state.qpos), waypoint, gains)
+            state = env.with_command(state, jnp.where(target < num_waypoints, command, 0.0))
+            action, _ = policy(state.obs, jax.random.PRNGKey(0))
+            state = env.step(state, action)
+            # Where this step ended: the metrics are read before the automatic reset of a world
+            # whose episode ended (its pipeline_state is then the new episode's).
+            new_xy = jnp.stack([state.metrics["torso/x"], state.metrics["torso/y"]])
+            fell = alive & (state.metrics["episode/fell"] > 0)
+            reached = alive & ~fell & (target < num_waypoints) & (
+                jnp.linalg.norm(waypoint - new_xy) < gains.reach_radius)
+            reached_at = jnp.where(reached & (jnp.arange(num_waypoints) == target), t + 1, reached_at)
+            still = alive & (state.done == 0)
+            carry = (state, target + reached, still, reached_at, jnp.where(alive, new_xy, xy),
+                     jnp.where(still, state.pipeline_state.qpos, frame))
+            return carry, (carry[4], fell, carry[5] if keep_qpos else None)
+
+        init = (state, jnp.zeros((), jnp.int32), jnp.ones((), bool),
+                jnp.full(num_waypoints, -1, jnp.int32), start[:2], state.pipeline_state.qpos)
+        carry, (xy, fell, qpos) = jax.lax.scan(body, init, jnp.arange(max_steps))
+        path = (jnp.concatenate([start[None, :2], xy]) - start[:2]) @ to_world  # world -> start frame
+        return {"reached_at": carry[3], "fell": jnp.any(fell), "path": path}, qpos
+
+    outs, qpos = jax.jit(jax.vmap(trial))(jax.random.split(jax.random.PRNGKey(seed), trials))
+    result = {k: np.asarray(v) for k, v in outs.items()}
+    if keep_qpos:
+        result["qpos"] = np.asarray(qpos)
+    return result
+
+
+def summarize(waypoints: np.ndarray, trials: dict, ctrl_dt: float) -> dict:
+    """Reach rate, falls, and per waypoint the reach fraction and the time to reach it (s, from
+    the start; mean / std over the trials that reached it, None where none did)."""
+    reached_at = trials["reached_at"]
+    reached = reached_at >= 0
+    per_waypoint = []
+    for k, (x, y) in enumerate(waypoints):
+        times = reached_at[reached[:, k], k] * ctrl_dt
+        per_waypoint.append({
+            "waypoint": [float(x), float(y)],
+            "reach_fraction": float(reached[:, k].mean()),
+            "time_s": {"mean": float(times.mean()), "std": float(times.std())} if times.size else None,
+        })
+    return {
+        "trials": int(reached.shape[0]),
+        "reach_rate": float(reached.all(axis=1).mean()),
+        "falls": int(trials["fell"].sum()),
+        "waypoints": per_waypoint,
+    }
+
+
+def markdown(summary: dict) -> str:
+    lines = [f"reach rate {summary['reach_rate']:.2f} over {summary['trials']} trials, "
+             f"{summary['falls']} fell", "",
+             "| waypoint | x, y (m) | reached | time to reach (s) |", "|---|---|---|---|"]
+    for k, w in enumerate(summary["waypoints"], 1):
+        t = w["time_s"]
+        time = f"{t['mean']:.2f} ± {t['std']:.2f}" if t else "-"
+        lines.append(f"| {k} | {w['waypoint'][0]:g}, {w['waypoint'][1]:g} | {w['reach_fraction']:.2f} | {time} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_paths(waypoints: np.ndarray, paths: np.ndarray, reach_radius: float, path: Path) -> Path:
+    """PNG of the trials' xy paths (start frame) with the waypoints and their reach circles."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for p in paths:
+        ax.plot(p[:, 0], p[:, 1], lw=0.8, alpha=0.6)
+    ax.plot(0.0, 0.0, "ks", label="start")
+    route = np.concatenate([np.zeros((1, 2)), waypoints])
+    ax.plot(route[:, 0], route[:, 1], "r--", lw=0.8, label="route")
+    for k, (x, y) in enumerate(waypoints, 1):
+        ax.add_patch(plt.Circle((x, y), reach_radius, color="r", fill=False))
+        ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(6, 6), color="r")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m, start frame)")
+    ax.set_ylabel("y (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Drive an omni A1 policy through waypoints with a pursuit law.")
+    parser.add_argument("--checkpoint", type=Path, required=True, help="omni run directory or policy.msgpack")
+    parser.add_argument("--waypoints", required=True, help='"x,y x,y ..." in m, start frame (start at 0,0 facing +x)')
+    parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--max-steps", type=int, default=3000, help="control steps per trial")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None, help="default: <checkpoint dir>/navigate")
+    parser.add_argument("--video", type=Path, default=None, help="render the first trial to FILE (.mp4 or .gif)")
+    parser.add_argument("--engine", choices=("mjx",), default="mjx", help="physics engine (MJX only)")
+    args = parser.parse_args(argv)
+    from a1_brax.eval import load_for_eval
+
+    gains = PursuitGains()
+    try:
+        if args.trials < 1 or args.max_steps < 1:
+            raise ConfigError(f"--trials and --max-steps must be >= 1, got {args.trials} and {args.max_steps}")
+        waypoints = parse_waypoints(args.waypoints)
+        overrides = {"task.resample_every": 0, "env.episode_length": args.max_steps,
+                     "env.arena_half_size": float(np.abs(waypoints).max()) + ARENA_MARGIN}
+        cfg, env, policy, update = load_for_eval(args.checkpoint, None, overrides)
+        if cfg.task.kind != "omni":
+            raise checkpoint.CheckpointError(
+                f"{args.checkpoint} holds a policy for task '{cfg.task.name}' ({env.observation_size} "
+                "observations); navigation needs an omni policy (52 observations ending in the command "
+                "(V_x^, V_y^, W_z^)): make train TASK=omni")
+    except (ValueError, ConfigError, checkpoint.CheckpointError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / "navigate"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    print(f"navigating {len(waypoints)} waypoints (policy after {update} updates) on {jax.devices()[0]}: "
+          f"{args.trials} trials of up to {args.max_steps} steps, k_c = 1", flush=True)
+    trials = run_trials(env, policy, waypoints, args.trials, args.max_steps, gains, args.seed,
+                        keep_qpos=args.video is not None)
+    summary = summarize(waypoints, trials, cfg.env.ctrl_dt)
+    figure = plot_paths(waypoints, trials["path"], gains.reach_radius, out_dir / "navigate_paths.png")
+    result = {"checkpoint": str(args.checkpoint), "update": update, "device": str(jax.devices()[0]),
+              "engine": args.engine, "max_steps": args.max_steps, "ctrl_dt": cfg.env.ctrl_dt, "seed": args.seed,
+              "gains": dataclasses.asdict(gains), **summary, "figure": str(figure)}
+    if args.video is not None:
+        from a1_brax import render
+
+        every = 2
+        frames = render.render_frames(env, trials["qpos"][0], every=every)
+        render.write_video(frames, args.video, fps=1.0 / (cfg.env.ctrl_dt * every))
+        result["video"] = str(args.video)
+    (out_dir / "navigate.json").write_text(json.dumps(result, indent=2) + "\n")
+    table = markdown(summary)
+    (out_dir / "navigate.md").write_text(table)
+    print(table)
+    print(f"wrote {out_dir / 'navigate.json'}, {figure}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
