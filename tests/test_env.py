@@ -156,7 +156,8 @@ def test_metrics_sum_to_reward(forward_env, forward_env_rand):
     for bundle in (forward_env, forward_env_rand):
         for _, _, new in random_rollout(bundle):
             total = sum(float(new.metrics[f"reward/{t}"]) for t in rewards.TERMS)
-            assert total == pytest.approx(float(new.reward), rel=1e-5, abs=1e-6)
+            trained_on = max(total, 0.0) if bundle.cfg.reward.only_positive else total
+            assert float(new.reward) == pytest.approx(trained_on, rel=1e-5, abs=1e-6)
             assert float(new.metrics["reward/total"]) == pytest.approx(total, rel=1e-5, abs=1e-6)
             assert set(k for k in new.metrics if k.startswith("reward/")) == {f"reward/{t}" for t in rewards.TERMS} | {"reward/total"}
 
@@ -372,7 +373,7 @@ def standing_episode(forward_env):
         new = env.step(state, jnp.zeros(12))
         out = dict(
             done=new.done, truncation=new.info["truncation"], fell=new.metrics["episode/fell"],
-            step=new.info["step"], reward=new.reward, ep_return=new.metrics["episode/return"],
+            step=new.info["step"], total=new.metrics["reward/total"], ep_return=new.metrics["episode/return"],
             ep_length=new.metrics["episode/length"], qpos=new.pipeline_state.qpos[:7],
             final_obs=new.info["final_obs"], obs=new.obs,
         )
@@ -401,8 +402,8 @@ def test_standing_robot_stays_up_for_the_episode(forward_env, standing_episode):
     h0 = float(first.pipeline_state.qpos[2])
     assert np.abs(out["qpos"][: length - 1, 2] - h0).max() < 0.03
     assert np.abs(out["qpos"][: length - 1, :2]).max() < 0.2
-    # The episode's return is the sum of its rewards.
-    assert out["ep_return"][length - 1] == pytest.approx(out["reward"][:length].astype(np.float64).sum(),
+    # The episode's return is the sum of its rewards (the paper's, unclipped: reward/total).
+    assert out["ep_return"][length - 1] == pytest.approx(out["total"][:length].astype(np.float64).sum(),
                                                        rel=1e-3, abs=1e-3)
     assert np.all(out["ep_return"][: length - 1] == 0.0)  # only reported when done
 
@@ -443,7 +444,7 @@ def test_pushed_over_robot_terminates(pushed_over):
     assert float(new.metrics["episode/done"]) == 1.0
     assert float(new.info["truncation"]) == 0.0
     assert float(new.metrics["episode/length"]) == 1.0
-    assert float(new.metrics["episode/return"]) == pytest.approx(float(new.reward))
+    assert float(new.metrics["episode/return"]) == pytest.approx(float(new.metrics["reward/total"]))
 
 
 def test_fall_auto_reset(forward_env, pushed_over):
@@ -527,7 +528,7 @@ def test_step_bookkeeping(forward_env):
         np.testing.assert_allclose(np.asarray(new.info["prev_joint_pos"]),
                                    np.asarray(new.pipeline_state.qpos)[robot.qpos_adr], atol=1e-7)
         assert float(new.info["episode_return"]) == pytest.approx(
-            float(prev.info["episode_return"]) + float(new.reward), abs=1e-6)
+            float(prev.info["episode_return"]) + float(new.metrics["reward/total"]), abs=1e-6)
         # Metrics carry the forward velocity in the torso frame.
         q = np.asarray(new.pipeline_state.qpos, np.float64)
         v = _quat2mat(q[3:7]).T @ np.asarray(new.pipeline_state.qvel, np.float64)[:3]
