@@ -8,6 +8,7 @@ session and its `reset` / `step` are jitted once and shared by all tests that us
                        the applied torque is the PD law evaluated on the previous control step's
                        data, which the tests recompute independently.
 - `forward_env_batch`: `forward_env`'s reset/step vmapped over worlds (jitted once).
+- `omni_env`:          "omni", randomisation disabled, the command redrawn every 3 steps.
 """
 
 from __future__ import annotations
@@ -60,6 +61,11 @@ def forward_env() -> EnvBundle:
 @pytest.fixture(scope="session")
 def forward_env_rand() -> EnvBundle:
     return _bundle(load_config("forward", {"randomization.enabled": True, "env.ctrl_dt": 0.005}))
+
+
+@pytest.fixture(scope="session")
+def omni_env() -> EnvBundle:
+    return _bundle(load_config("omni", {"randomization.enabled": False, "task.resample_every": 3}))
 
 
 @pytest.fixture(scope="session")

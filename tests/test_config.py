@@ -8,6 +8,7 @@ import json
 import pytest
 
 from a1_brax.config import (
+    PAPER_TASKS,
     TASKS,
     Config,
     ConfigError,
@@ -25,11 +26,13 @@ EXPECTED_TASKS = {
     "forward_speed": ("speed", 1.0),
     "turn_ccw": ("turn", 1.0),
     "turn_cw": ("turn", -1.0),
+    "omni": ("omni", 1.0),
 }
 
 
-def test_available_tasks_are_the_five_tasks():
+def test_available_tasks_are_the_five_paper_tasks_and_omni():
     assert set(available_tasks()) == set(EXPECTED_TASKS)
+    assert set(PAPER_TASKS) == set(EXPECTED_TASKS) - {"omni"}
 
 
 @pytest.mark.parametrize("task", TASKS)
@@ -143,6 +146,42 @@ def test_wrong_type(key, value, words):
 def test_value_checks(overrides, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config("forward", overrides)
+
+
+def test_omni_task_keys():
+    task = load_config("omni").task
+    assert (task.resample_every, task.paper_command_prob, task.tracking_sigma_sq) == (500, 0.5, 0.25)
+    assert task.command_ranges.vx == (-1.0, 1.0) and task.command_ranges.vy == (-0.5, 0.5)
+    assert task.command_ranges.wz == (-1.2, 1.2) and task.command_obs == "auto"
+    for name in PAPER_TASKS:  # the paper tasks keep one command per episode
+        paper = load_config(name).task
+        assert paper.resample_every == 0 and paper.command_obs == "auto"
+    assert load_config("omni", profile="fast").task == task
+
+
+@pytest.mark.parametrize(
+    "key, value, words",
+    [
+        ("task.kind", "strafe", "'linear', 'speed', 'turn', 'omni'"),
+        ("task.command_obs", "scalar", "'auto', 'vector'"),
+        ("task.resample_every", -1, ">= 0"),
+        ("task.resample_every", 2.5, "integer"),
+        ("task.paper_command_prob", 1.5, "[0, 1]"),
+        ("task.tracking_sigma_sq", 0.0, "> 0"),
+        ("task.command_ranges.vx", [1.0, -1.0], "low <= high"),
+        ("task.command_ranges.wz", 1.2, "list"),
+        ("task.command_ranges.vy", [0.1, 0.2, 0.3], "2 entries"),
+        ("task.command_ranges.vz", [0.0, 1.0], "allowed: vx, vy, wz"),
+    ],
+)
+def test_omni_keys_are_validated(key, value, words):
+    with pytest.raises(ConfigError) as err:
+        load_config("omni", {key: value})
+    assert key in str(err.value) and words in str(err.value)
+
+
+def test_a_fixed_axis_is_allowed():
+    assert load_config("omni", {"task.command_ranges.vy": [0.0, 0.0]}).task.command_ranges.vy == (0.0, 0.0)
 
 
 def test_speed_range_checked_for_speed_task():

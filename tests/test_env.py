@@ -41,7 +41,7 @@ def _with_qpos(state, qpos):
 def test_observation_size(task):
     cfg = load_config(task, {"randomization.enabled": False})
     env = make_env(cfg)
-    expected = 50 if task == "forward_speed" else 49  # NOTES.md: 49, plus the target speed
+    expected = {"forward_speed": 50, "omni": 52}.get(task, 49)  # NOTES.md: 49, plus the command
     assert env.observation_size == expected
     assert env.action_size == 12
     shapes = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
@@ -533,3 +533,70 @@ def test_step_bookkeeping(forward_env):
         q = np.asarray(new.pipeline_state.qpos, np.float64)
         v = _quat2mat(q[3:7]).T @ np.asarray(new.pipeline_state.qvel, np.float64)[:3]
         assert float(new.metrics["velocity/forward"]) == pytest.approx(v[0], abs=1e-5)
+        # And the tracking errors against forward's command (0.8, 0, 0).
+        w = np.asarray(new.pipeline_state.qvel, np.float64)[3:6]
+        errors = [new.metrics[f"velocity/error_{a}"] for a in ("vx", "vy", "wz")]
+        np.testing.assert_allclose(np.asarray(errors), np.abs([v[0] - 0.8, v[1], w[2]]), atol=1e-5)
+
+
+# --- omni: the command (V_x^, V_y^, W_z^) -------------------------------------------------------
+def test_omni_observation_ends_with_the_command(omni_env, forward_env):
+    env, cfg = omni_env.env, omni_env.cfg
+    state = omni_env.reset(jax.random.PRNGKey(0))
+    assert state.obs.shape == (52,) and state.info["command"].shape == (3,)
+    np.testing.assert_array_equal(np.asarray(state.obs[49:]), np.asarray(state.info["command"]))
+    mean, std = (np.asarray(a) for a in env.obs_normalizer())
+    paper_mean, paper_std = (np.asarray(a) for a in forward_env.env.obs_normalizer())
+    np.testing.assert_array_equal(mean[:49], paper_mean)
+    np.testing.assert_array_equal(std[:49], paper_std)
+    np.testing.assert_array_equal(mean[49:], 0.0)
+    np.testing.assert_array_equal(std[49:], cfg.env.obs_scale.command)
+
+
+def test_omni_metrics_have_the_same_keys_everywhere(omni_env, forward_env):
+    reset = omni_env.reset(jax.random.PRNGKey(0))
+    (_, _, stepped), *_ = random_rollout(omni_env, num_steps=8, action_scale=0.5)
+    paper = forward_env.reset(jax.random.PRNGKey(0))
+    assert set(reset.metrics) == set(stepped.metrics) == set(paper.metrics)
+    assert {"velocity/error_vx", "velocity/error_vy", "velocity/error_wz"} <= set(reset.metrics)
+
+
+def test_omni_command_is_redrawn_in_the_step_and_rewarded(omni_env):
+    """resample_every = 3: the command changes after steps 3 and 6, inside the jitted step; each
+    step's velocity term, transverse term and errors use the command the policy acted on."""
+    cfg = omni_env.cfg
+    assert cfg.task.resample_every == 3
+    s2 = cfg.task.tracking_sigma_sq
+    rollout = random_rollout(omni_env, num_steps=8, action_scale=0.5)
+    for i, (prev, _, new) in enumerate(rollout):
+        assert not float(new.done)
+        step = i + 1
+        assert int(new.info["step"]) == step
+        before, after = np.asarray(prev.info["command"]), np.asarray(new.info["command"])
+        assert np.array_equal(before, after) == (step % 3 != 0), step
+        np.testing.assert_array_equal(np.asarray(new.obs[49:]), after)  # the next action sees it
+        q = np.asarray(new.pipeline_state.qpos, np.float64)
+        qd = np.asarray(new.pipeline_state.qvel, np.float64)
+        v, w = _quat2mat(q[3:7]).T @ qd[:3], qd[3:6]
+        c = before.astype(np.float64)
+        r_vel = math.exp(-((v[0] - c[0]) ** 2 + (v[1] - c[1]) ** 2) / s2) * math.exp(-((w[2] - c[2]) ** 2) / s2)
+        assert float(new.metrics["reward/velocity"]) == pytest.approx(cfg.reward.velocity * r_vel, rel=1e-3, abs=1e-6)
+        assert float(new.metrics["reward/transverse_rotation"]) == pytest.approx(
+            cfg.reward.transverse_rotation * (w[0] ** 2 + w[1] ** 2), rel=1e-3, abs=1e-6)
+        errors = [float(new.metrics[f"velocity/error_{a}"]) for a in ("vx", "vy", "wz")]
+        np.testing.assert_allclose(errors, np.abs([v[0] - c[0], v[1] - c[1], w[2] - c[2]]), atol=1e-4)
+    # The rollout tracks something: the velocity term is not trivially 0 or 1.
+    r = [float(new.metrics["reward/velocity"]) for _, _, new in rollout]
+    assert 0.0 < min(r) and max(r) < cfg.reward.velocity
+
+
+def test_with_command_sets_info_and_observation(omni_env):
+    env = omni_env.env
+    state = env.with_command(omni_env.reset(jax.random.PRNGKey(1)), [0.3, -0.1, 0.7])
+    np.testing.assert_allclose(np.asarray(state.info["command"]), [0.3, -0.1, 0.7], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(state.obs[49:]), [0.3, -0.1, 0.7], rtol=1e-6)
+    batch = jax.tree.map(lambda x: jnp.stack([x, x]), state)
+    commands = jnp.array([[0.1, 0.2, 0.3], [-0.4, 0.0, 1.0]])
+    batch = env.with_command(batch, commands)
+    np.testing.assert_array_equal(np.asarray(batch.obs[:, 49:]), np.asarray(commands))
+    np.testing.assert_array_equal(np.asarray(batch.obs[:, :49]), np.asarray(state.obs[None, :49].repeat(2, 0)))

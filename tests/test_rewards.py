@@ -23,11 +23,14 @@ TABLE_1 = dict(
 )
 
 
-def random_inputs(seed: int, n: int = N, k_c=None, command=None) -> dict[str, np.ndarray]:
+def random_inputs(seed: int, n: int = N, k_c=None, command=None, omni: bool = False) -> dict[str, np.ndarray]:
+    """Random inputs of n steps; the command is (n,) V^ in U(0.1, 1.2), or (n, 3) for omni."""
     rng = np.random.default_rng(seed)
+    shape = (n, 3) if omni else (n,)
     x = dict(
         k_c=rng.uniform(0.0, 1.0, n) if k_c is None else np.full(n, k_c),
-        command=rng.uniform(0.1, 1.2, n) if command is None else np.full(n, command),
+        command=(rng.uniform(-1.2, 1.2, shape) if omni else rng.uniform(0.1, 1.2, shape)) if command is None
+        else np.full(shape, command),
         torso_height=rng.uniform(0.15, 0.35, n),
         initial_height=rng.uniform(0.22, 0.28, n),
         lin_vel=rng.normal(0.0, 1.0, (n, 3)),
@@ -50,14 +53,23 @@ def to_inputs(x: dict[str, np.ndarray]) -> RewardInputs:
     return RewardInputs(**{k: jnp.asarray(v) for k, v in x.items()})
 
 
-def paper_terms(x: dict[str, np.ndarray], kind: str, direction: float) -> dict[str, np.ndarray]:
-    """The 9 unweighted terms, straight from the paper, float64 numpy, batched."""
+def inputs_for(task, seed: int, **kw) -> dict[str, np.ndarray]:
+    return random_inputs(seed, omni=task.kind == "omni", **kw)
+
+
+def paper_terms(x: dict[str, np.ndarray], task) -> dict[str, np.ndarray]:
+    """The 9 unweighted terms, straight from the paper (omni: docs/DESIGN.md), float64 numpy, batched."""
+    kind, direction = task.kind, task.direction
     x = {k: v.astype(np.float64) for k, v in x.items()}
     k_c = x["k_c"]
     vx, vy = x["lin_vel"][:, 0], x["lin_vel"][:, 1]
     wz = x["ang_vel"][:, 2]
     desired = np.maximum(x["command"], tasks.MIN_DESIRED_SPEED)  # the documented division guard
-    if kind == "linear":
+    if kind == "omni":
+        c, s2 = x["command"], task.tracking_sigma_sq
+        vel = np.exp(-((vx - c[:, 0]) ** 2 + (vy - c[:, 1]) ** 2) / s2) * np.exp(-((wz - c[:, 2]) ** 2) / s2)
+        transverse = x["ang_vel"][:, 0] ** 2 + x["ang_vel"][:, 1] ** 2
+    elif kind == "linear":
         vel = np.clip(vx * direction / desired, 0.0, 1.0)
         transverse = vy**2 + wz**2
     elif kind == "speed":
@@ -102,15 +114,17 @@ def test_term_names():
 @pytest.mark.parametrize("task_name", TASKS)
 def test_terms_match_paper(task_name):
     task = load_config(task_name).task
-    x = random_inputs(seed=TASKS.index(task_name))
+    x = inputs_for(task, seed=TASKS.index(task_name))
     got = batched_terms(x, task)
-    want = paper_terms(x, task.kind, task.direction)
+    want = paper_terms(x, task)
     for name in rewards.TERMS:
         assert_close(got[name], want[name], name)
     if task.kind in ("linear", "turn"):
         # The samples exercise both ends of the clip and the inside.
         assert np.any(want["velocity"] == 0.0) and np.any(want["velocity"] == 1.0)
         assert np.any((want["velocity"] > 0.0) & (want["velocity"] < 1.0))
+    if task.kind == "omni":  # the samples span good and poor tracking
+        assert want["velocity"].max() > 0.5 and want["velocity"].min() < 1e-3
 
 
 @pytest.mark.parametrize("kind, direction", [("linear", 1.0), ("linear", -1.0), ("speed", 1.0),
@@ -133,11 +147,25 @@ def test_velocity_term_hand_values(kind, direction):
 
 def test_transverse_is_the_unwanted_motion():
     lin = jnp.array([0.5, 0.2, 0.7])  # V_z never enters
-    ang = jnp.array([0.4, 0.6, 0.3])  # W_x, W_y never enter
+    ang = jnp.array([0.4, 0.6, 0.3])  # W_x, W_y enter only for omni, which tracks every planar velocity
     linear = load_config("forward").task
     turn = load_config("turn_cw").task
+    omni = load_config("omni").task
     assert float(tasks.transverse_rotation(linear, lin, ang)) == pytest.approx(0.2**2 + 0.3**2)
     assert float(tasks.transverse_rotation(turn, lin, ang)) == pytest.approx(0.5**2 + 0.2**2)
+    assert float(tasks.transverse_rotation(omni, lin, ang)) == pytest.approx(0.4**2 + 0.6**2)
+
+
+def test_omni_velocity_term_hand_values():
+    """exp(-|v_xy - c_xy|^2 / s2) * exp(-(W_z - c_z)^2 / s2), s2 = 0.25, at hand-picked points."""
+    task = load_config("omni").task
+    assert task.tracking_sigma_sq == 0.25
+    r = lambda lin, ang, c: float(tasks.velocity_reward(task, jnp.array(lin), jnp.array(ang), jnp.array(c)))
+    assert r([0.8, 0.0, 0.3], [0.5, -0.5, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(1.0)  # V_z, W_x, W_y ignored
+    assert r([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(0.0773, abs=1e-4)  # standing
+    assert r([0.3, 0.4, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == pytest.approx(np.exp(-1.0))  # |dv| = 0.5
+    assert r([0.0, 0.0, 0.0], [0.0, 0.0, 1.5], [0.0, 0.0, 1.0]) == pytest.approx(np.exp(-1.0))  # dW = 0.5
+    assert r([0.3, 0.4, 0.0], [0.0, 0.0, 1.5], [0.0, 0.0, 1.0]) == pytest.approx(np.exp(-2.0))
 
 
 def test_tracked_velocity_sign():
@@ -155,14 +183,14 @@ def test_near_zero_command_is_guarded(task_name):
     got = batched_terms(x, task)
     assert np.all(np.isfinite(got["velocity"]))
     assert np.all((got["velocity"] >= 0.0) & (got["velocity"] <= 1.0))
-    want = paper_terms(x, task.kind, task.direction)  # with V^ = MIN_DESIRED_SPEED
+    want = paper_terms(x, task)  # with V^ = MIN_DESIRED_SPEED
     assert_close(got["velocity"], want["velocity"], "velocity")
 
 
 @pytest.mark.parametrize("task_name", TASKS)
 def test_penalties_vanish_at_zero_k_c(task_name):
     task = load_config(task_name).task
-    x = random_inputs(seed=11, k_c=0.0)
+    x = inputs_for(task, seed=11, k_c=0.0)
     got = batched_terms(x, task)
     for name in rewards.TERMS:
         if name == "velocity":
@@ -174,8 +202,8 @@ def test_penalties_vanish_at_zero_k_c(task_name):
 @pytest.mark.parametrize("task_name", TASKS)
 def test_penalties_scale_linearly_with_k_c(task_name):
     task = load_config(task_name).task
-    full = batched_terms(random_inputs(seed=5, k_c=1.0), task)
-    part = batched_terms(random_inputs(seed=5, k_c=0.37), task)
+    full = batched_terms(inputs_for(task, seed=5, k_c=1.0), task)
+    part = batched_terms(inputs_for(task, seed=5, k_c=0.37), task)
     for name in rewards.TERMS:
         factor = 1.0 if name == "velocity" else 0.37
         np.testing.assert_allclose(part[name], factor * full[name], rtol=1e-5, atol=1e-7, err_msg=name)
@@ -184,10 +212,10 @@ def test_penalties_scale_linearly_with_k_c(task_name):
 @pytest.mark.parametrize("task_name", TASKS)
 def test_compute_rewards_applies_table_1(task_name):
     cfg = load_config(task_name)
-    x = random_inputs(seed=21)
+    x = inputs_for(cfg.task, seed=21)
     fn = jax.jit(jax.vmap(lambda inp: rewards.compute_rewards(inp, cfg.task, cfg.reward)))
     got = {k: np.asarray(v) for k, v in fn(to_inputs(x)).items()}
-    want = paper_terms(x, cfg.task.kind, cfg.task.direction)
+    want = paper_terms(x, cfg.task)
     assert set(got) == set(TABLE_1)
     for name, coef in TABLE_1.items():
         assert_close(got[name], coef * want[name], name)
@@ -203,7 +231,7 @@ def test_compute_rewards_uses_the_config_weights():
     weights = dataclasses.replace(cfg.reward, torque=-1.0, velocity=2.0)
     x = random_inputs(seed=2, n=8)
     got = jax.vmap(lambda inp: rewards.compute_rewards(inp, cfg.task, weights))(to_inputs(x))
-    want = paper_terms(x, "linear", 1.0)
+    want = paper_terms(x, cfg.task)
     np.testing.assert_allclose(np.asarray(got["torque"]), -want["torque"], rtol=2e-5)
     np.testing.assert_allclose(np.asarray(got["velocity"]), 2.0 * want["velocity"], rtol=2e-5, atol=1e-7)
 
