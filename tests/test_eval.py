@@ -1,5 +1,6 @@
 """Evaluation: Table 3 schema, Fig. 4 sweep, videos, native MuJoCo vs MJX, bad checkpoints."""
 
+import dataclasses
 import json
 
 import jax
@@ -8,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from a1_brax import checkpoint, eval as evaluation, native, networks as nets, render
+from a1_brax import checkpoint, eval as evaluation, native, networks as nets, render, tasks
 from a1_brax.config import load_config
 from a1_brax.env import make_env
 
@@ -118,3 +119,69 @@ def test_native_mujoco_agrees_with_mjx_over_the_first_steps():
     assert height_err < 0.005, height_err
     # The joints really moved, so the agreement is not trivial.
     assert np.abs(native_qpos[:, 7:] - native_qpos[0, 7:]).max() > 0.05
+
+
+# --- an omni policy on the paper tasks ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny_omni(tmp_path_factory):
+    return _save_tiny_policy(tmp_path_factory.mktemp("omni") / "policy.msgpack", "omni")
+
+
+def test_omni_policy_runs_on_a_paper_task(tiny_omni, tmp_path):
+    """forward's reward, command and metrics; the observation carries (0.8, 0, 0)."""
+    cfg, env, policy, _ = evaluation.load_for_eval(tiny_omni, "forward")
+    assert cfg.task == dataclasses.replace(load_config("forward").task, command_obs="vector")
+    assert env.observation_size == 52 and cfg.env.episode_length == 40  # the policy's env settings
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert float(state.info["command"]) == pytest.approx(0.8)
+    np.testing.assert_allclose(np.asarray(state.obs[49:]), [0.8, 0.0, 0.0], rtol=1e-6)
+    eps = evaluation.rollout_episodes(env, policy, 3, seed=0)
+    row = evaluation.summarize(cfg, eps, "mjx")
+    assert row["task"] == "forward" and row["command_obs"] == "vector" and np.all(eps["steps"] <= 40)
+    assert 0.0 <= row["reward_terms_per_step"]["velocity"] <= cfg.reward.velocity  # forward's clipped term
+    assert set(row["tracking_error"]) == {"vx", "vy", "wz"}
+    # The mean |V_x - 0.8| of an episode is at least |mean V_x - 0.8| (the tracked velocity).
+    assert np.all(eps["tracking_error_vx"] >= np.abs(eps["mean_tracked_velocity"] - 0.8) - 1e-5)
+    assert "forward (3-vector command)" in evaluation.markdown_rows([row], compare_paper=True)
+    rc = evaluation.main(["--task", "forward", "--checkpoint", str(tiny_omni), "--episodes", "3", "--out", str(tmp_path)])
+    assert rc == 0
+    result = json.loads((tmp_path / "forward.json").read_text())
+    assert result["rows"][0]["tracking_error"]["vx"]["mean"] == pytest.approx(row["tracking_error"]["vx"]["mean"], rel=1e-4)
+
+
+@pytest.mark.parametrize("task, vector", [("backward", (-0.6, 0.0, 0.0)), ("turn_cw", (0.0, 0.0, -1.0)),
+                                          ("turn_ccw", (0.0, 0.0, 1.0)), ("forward_speed", (0.42, 0.0, 0.0))])
+def test_omni_policy_sees_each_paper_command(tiny_omni, task, vector):
+    cfg = evaluation.omni_on_task(checkpoint.load_policy(tiny_omni)[0], task)
+    assert cfg.task.name == task and tasks.command_obs_size(cfg.task) == 3
+    command = 0.42 if task == "forward_speed" else cfg.task.desired_speed
+    np.testing.assert_allclose(np.asarray(tasks.command_observation(cfg.task, command)), vector, rtol=1e-6)
+
+
+def test_omni_policy_sweeps_speeds(tiny_omni, tmp_path):
+    cfg, env, policy, _ = evaluation.load_for_eval(tiny_omni, "forward_speed", {"env.episode_length": 10})
+    state = env.with_command(jax.jit(env.reset)(jax.random.PRNGKey(0)), 0.3)
+    np.testing.assert_allclose(np.asarray(state.obs[49:]), [0.3, 0.0, 0.0], rtol=1e-6)
+    out = evaluation.speed_sweep(env, policy, 1, 0, tmp_path)
+    assert [r["target_speed"] for r in out["sweep"]] == list(evaluation.SWEEP_SPEEDS)
+    assert all(r["steps"]["mean"] <= 10 for r in out["sweep"])
+    assert (tmp_path / "fig4a_speed.png").stat().st_size > 5000
+
+
+def test_only_an_omni_policy_changes_task(tiny_forward, tiny_omni):
+    with pytest.raises(checkpoint.CheckpointError, match="only an omni policy runs on another task"):
+        evaluation.load_for_eval(tiny_forward[0], "omni")
+    cfg, env, _, _ = evaluation.load_for_eval(tiny_omni, "omni")
+    assert cfg.task == load_config("omni").task and env.observation_size == 52
+
+
+def test_native_mujoco_follows_the_omni_command_redraws(tiny_omni):
+    cfg, env, policy, _ = evaluation.load_for_eval(tiny_omni, None, {"env.episode_length": 4, "task.resample_every": 2})
+    eps = native.rollout_episodes(env, policy, 2, seed=0)
+    assert eps["command"].shape == (2, 3) and np.all(eps["steps"] <= 4)
+    assert np.all(np.isfinite(eps["tracking_error_wz"])) and np.all(eps["tracking_error_vx"] >= 0)
+    # The episodes' first commands, drawn as native.rollout_episodes draws its resets: redrawn since.
+    k_reset, _ = jax.random.split(jax.random.PRNGKey(0))
+    first = jax.vmap(env.reset)(jax.random.split(k_reset, 2)).info["command"]
+    assert not np.allclose(np.asarray(first), eps["command"])
+    assert evaluation.summarize(cfg, eps, "mujoco")["tracking_error"]["vy"]["mean"] >= 0

@@ -21,7 +21,7 @@ def _tiny_policy(tmp_path, task="forward", activation="elu", seed=0):
     output layer scaled up so that actions are O(1), as a trained policy's (the init's out_gain
     0.01 makes them ~0.01)."""
     cfg = load_config(task, {"ppo.hidden_sizes": [16, 16], "ppo.activation": activation})
-    obs_size = 50 if task == "forward_speed" else 49
+    obs_size = {"forward_speed": 50, "omni": 52}.get(task, 49)
     networks = nets.make_networks(12, cfg.ppo)
     params = nets.init_params(jax.random.PRNGKey(seed), networks, obs_size, cfg.ppo)
     out = params["actor"]["params"]["Dense_2"]
@@ -41,7 +41,7 @@ def _run_onnx(path, obs):
 
 
 @pytest.mark.parametrize("task,activation", [
-    ("forward", "elu"), ("turn_cw", "tanh"), ("backward", "relu"), ("forward_speed", "swish")])
+    ("forward", "elu"), ("turn_cw", "tanh"), ("backward", "relu"), ("forward_speed", "swish"), ("omni", "elu")])
 def test_onnx_matches_jax_policy(tmp_path, task, activation):
     cfg, networks, params, normalizer, path = _tiny_policy(tmp_path, task, activation)
     out = tmp_path / "export" / "policy.onnx"
@@ -101,6 +101,15 @@ def test_cli_writes_model_and_sidecar(tmp_path, capsys):
     assert other.is_file() and (tmp_path / "deploy" / "a1.json").is_file()
     metadata = {p.key: p.value for p in onnx.load(str(other)).metadata_props}
     assert metadata["task"] == "forward_speed" and json.loads(metadata["standing_pose"]) == list(STANDING_POSE)
+
+
+def test_omni_observation_ends_with_the_command_vector(tmp_path):
+    _, _, _, _, path = _tiny_policy(tmp_path, "omni")
+    info = export.export_onnx(path, tmp_path / "omni.onnx", check_samples=16)
+    command = info["input"]["groups"][-1]
+    assert (command["name"], command["start"], command["size"]) == ("command", 49, 3)
+    assert command["elements"] == ["command/v_x", "command/v_y", "command/w_z"]
+    assert command["units"] == "m/s, m/s, rad/s" and info["input"]["shape"] == ["batch", 52]
 
 
 def test_corrupt_or_missing_checkpoint_exits_with_2(tmp_path, capsys):
