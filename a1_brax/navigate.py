@@ -78,6 +78,26 @@ def pursuit_command(pose: jax.Array, waypoint: jax.Array, gains: PursuitGains) -
     return jnp.stack([v_x, jnp.zeros_like(v_x), w_z])
 
 
+def waypoint_command(pose: jax.Array, waypoints: jax.Array, index: jax.Array, gains: PursuitGains) -> jax.Array:
+    """(3,) the pursuit command towards `waypoints[index]` ((K, 2) m, world frame); zero once
+    `index` == K (every waypoint reached)."""
+    count = waypoints.shape[0]
+    command = pursuit_command(pose, waypoints[jnp.minimum(index, count - 1)], gains)
+    return jnp.where(index < count, command, 0.0)
+
+
+def advance(index: jax.Array, reached_at: jax.Array, xy: jax.Array, waypoints: jax.Array,
+            step: jax.Array, gains: PursuitGains) -> tuple[jax.Array, jax.Array]:
+    """(index, reached_at) after a control step `step` (1-based) that ended with the torso at `xy`
+    (2,): the current waypoint, if within `reach_radius`, is reached at `step` (reached_at (K,),
+    -1 where not yet) and the next becomes the target."""
+    count = waypoints.shape[0]
+    distance = jnp.linalg.norm(waypoints[jnp.minimum(index, count - 1)] - xy)
+    reached = (index < count) & (distance < gains.reach_radius)
+    reached_at = jnp.where(reached & (jnp.arange(count) == index), step, reached_at)
+    return index + reached, reached_at
+
+
 def torso_pose(qpos: jax.Array) -> jax.Array:
     """(3,) x, y (m) and yaw (rad) of the torso from one world's qpos."""
     quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
@@ -121,21 +141,20 @@ def run_trials(env: A1Env, policy, waypoints: np.ndarray, trials: int, max_steps
         targets = start[:2] + local @ to_world.T  # (K, 2) world frame
 
         def body(carry, t):
-            state, target, alive, reached_at, xy, frame = carry
-            waypoint = targets[jnp.minimum(target, num_waypoints - 1)]
-            command = pursuit_command(torso_pose(state.pipeline_state.qpos), waypoint, gains)
-            state = env.with_command(state, jnp.where(target < num_waypoints, command, 0.0))
+            state, index, alive, reached_at, xy, frame = carry
+            command = waypoint_command(torso_pose(state.pipeline_state.qpos), targets, index, gains)
+            state = env.with_command(state, command)
             action, _ = policy(state.obs, jax.random.PRNGKey(0))
             state = env.step(state, action)
             # Where this step ended: the metrics are read before the automatic reset of a world
             # whose episode ended (its pipeline_state is then the new episode's).
             new_xy = jnp.stack([state.metrics["torso/x"], state.metrics["torso/y"]])
             fell = alive & (state.metrics["episode/fell"] > 0)
-            reached = alive & ~fell & (target < num_waypoints) & (
-                jnp.linalg.norm(waypoint - new_xy) < gains.reach_radius)
-            reached_at = jnp.where(reached & (jnp.arange(num_waypoints) == target), t + 1, reached_at)
+            moved = advance(index, reached_at, new_xy, targets, t + 1, gains)
+            index, reached_at = jax.tree.map(lambda new, old: jnp.where(alive & ~fell, new, old),
+                                             moved, (index, reached_at))
             still = alive & (state.done == 0)
-            carry = (state, target + reached, still, reached_at, jnp.where(alive, new_xy, xy),
+            carry = (state, index, still, reached_at, jnp.where(alive, new_xy, xy),
                      jnp.where(still, state.pipeline_state.qpos, frame))
             return carry, (carry[4], fell, carry[5] if keep_qpos else None)
 
