@@ -231,7 +231,8 @@ def _plot_sweep(table: list[dict], out_dir: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
-    parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (checked against the policy; an omni policy runs on any)")
+    parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} "
+                        "(checked against the policy; an omni policy runs on any)")
     parser.add_argument("--checkpoint", type=Path, required=True, help="run directory or policy.msgpack")
     parser.add_argument("--step", type=int, default=None,
                         help="evaluate the run's checkpoint of this update (default: its latest policy)")

@@ -2,8 +2,8 @@
 
 Physics runs in `mujoco.mj_step`, one `MjData` (and one randomised `MjModel`) per episode; the
 PD law, pushes, observation, reward terms, episode end and command redraws (omni) are the
-environment's own (`A1Env.transition`, jitted and vmapped over episodes), fed with measurements read off the native
-data the way `robot.measure` reads them off `mjx.Data`. So a policy that only works through MJX
+environment's own (`A1Env.transition`, jitted and vmapped over episodes), fed with measurements
+read off the native data the way `robot.measure` reads them off `mjx.Data`. So a policy that only works through MJX
 artefacts shows up as a gap between the two engines' rows.
 """
 
@@ -166,4 +166,5 @@ def _tracked(env: A1Env, m: Measurements):
 
 def _errors(env: A1Env, m: Measurements, command):
     """(n, 3) absolute tracking errors of the step (`tasks.tracking_errors`)."""
-    return jax.vmap(lambda lv, av, c: tasks.tracking_errors(env.cfg.task, lv, av, c))(m.lin_vel, m.ang_vel, command)
+    errors = lambda lv, av, c: tasks.tracking_errors(env.cfg.task, lv, av, c)
+    return jax.vmap(errors)(m.lin_vel, m.ang_vel, command)

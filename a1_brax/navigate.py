@@ -232,7 +232,8 @@ def plot_paths(waypoints: np.ndarray, paths: np.ndarray, reach_radius: float, pa
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Drive an omni A1 policy through waypoints with a pursuit law.")
     parser.add_argument("--checkpoint", type=Path, required=True, help="omni run directory or policy.msgpack")
-    parser.add_argument("--waypoints", required=True, help='"x,y x,y ..." in m, start frame (start at 0,0 facing +x)')
+    parser.add_argument("--waypoints", required=True,
+                        help='"x,y x,y ..." in m, in the start frame (start at 0,0 facing +x)')
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--max-steps", type=int, default=3000, help="control steps per trial")
     parser.add_argument("--seed", type=int, default=0)

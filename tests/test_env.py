@@ -580,7 +580,8 @@ def test_omni_command_is_redrawn_in_the_step_and_rewarded(omni_env):
         v, w = _quat2mat(q[3:7]).T @ qd[:3], qd[3:6]
         c = before.astype(np.float64)
         r_vel = math.exp(-((v[0] - c[0]) ** 2 + (v[1] - c[1]) ** 2) / s2) * math.exp(-((w[2] - c[2]) ** 2) / s2)
-        assert float(new.metrics["reward/velocity"]) == pytest.approx(cfg.reward.velocity * r_vel, rel=1e-3, abs=1e-6)
+        assert float(new.metrics["reward/velocity"]) == pytest.approx(cfg.reward.velocity * r_vel,
+                                                                    rel=1e-3, abs=1e-6)
         assert float(new.metrics["reward/transverse_rotation"]) == pytest.approx(
             cfg.reward.transverse_rotation * (w[0] ** 2 + w[1] ** 2), rel=1e-3, abs=1e-6)
         errors = [float(new.metrics[f"velocity/error_{a}"]) for a in ("vx", "vy", "wz")]

@@ -143,10 +143,11 @@ def test_omni_policy_runs_on_a_paper_task(tiny_omni, tmp_path):
     # The mean |V_x - 0.8| of an episode is at least |mean V_x - 0.8| (the tracked velocity).
     assert np.all(eps["tracking_error_vx"] >= np.abs(eps["mean_tracked_velocity"] - 0.8) - 1e-5)
     assert "forward (3-vector command)" in evaluation.markdown_rows([row], compare_paper=True)
-    rc = evaluation.main(["--task", "forward", "--checkpoint", str(tiny_omni), "--episodes", "3", "--out", str(tmp_path)])
+    rc = evaluation.main(["--task", "forward", "--checkpoint", str(tiny_omni), "--episodes", "3",
+                          "--out", str(tmp_path)])
     assert rc == 0
-    result = json.loads((tmp_path / "forward.json").read_text())
-    assert result["rows"][0]["tracking_error"]["vx"]["mean"] == pytest.approx(row["tracking_error"]["vx"]["mean"], rel=1e-4)
+    cli_row = json.loads((tmp_path / "forward.json").read_text())["rows"][0]
+    assert cli_row["tracking_error"]["vx"]["mean"] == pytest.approx(row["tracking_error"]["vx"]["mean"], rel=1e-4)
 
 
 @pytest.mark.parametrize("task, vector", [("backward", (-0.6, 0.0, 0.0)), ("turn_cw", (0.0, 0.0, -1.0)),
@@ -176,7 +177,8 @@ def test_only_an_omni_policy_changes_task(tiny_forward, tiny_omni):
 
 
 def test_native_mujoco_follows_the_omni_command_redraws(tiny_omni):
-    cfg, env, policy, _ = evaluation.load_for_eval(tiny_omni, None, {"env.episode_length": 4, "task.resample_every": 2})
+    cfg, env, policy, _ = evaluation.load_for_eval(tiny_omni, None,
+                                                   {"env.episode_length": 4, "task.resample_every": 2})
     eps = native.rollout_episodes(env, policy, 2, seed=0)
     assert eps["command"].shape == (2, 3) and np.all(eps["steps"] <= 4)
     assert np.all(np.isfinite(eps["tracking_error_wz"])) and np.all(eps["tracking_error_vx"] >= 0)

@@ -20,11 +20,13 @@ GAINS = navigate.PursuitGains()  # v_max 0.8 m/s, w_max 1 rad/s, k_yaw 2, slow 0
 
 
 def command(pose, waypoint, gains=GAINS):
-    return np.asarray(navigate.pursuit_command(jnp.asarray(pose, jnp.float32), jnp.asarray(waypoint, jnp.float32), gains))
+    pose, waypoint = jnp.asarray(pose, jnp.float32), jnp.asarray(waypoint, jnp.float32)
+    return np.asarray(navigate.pursuit_command(pose, waypoint, gains))
 
 
 def test_default_gains():
-    assert (GAINS.v_max, GAINS.w_max, GAINS.k_yaw, GAINS.slow_radius, GAINS.reach_radius) == (0.8, 1.0, 2.0, 0.5, 0.3)
+    g = GAINS
+    assert (g.v_max, g.w_max, g.k_yaw, g.slow_radius, g.reach_radius) == (0.8, 1.0, 2.0, 0.5, 0.3)
     with pytest.raises(ConfigError, match="reach_radius"):
         navigate.PursuitGains(reach_radius=0.0)
 

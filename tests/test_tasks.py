@@ -88,7 +88,8 @@ def test_omni_draws_mix_paper_commands_and_uniform_ranges():
     assert within(speed.sum() / N, share, sigma)
     v = pc[speed, 0]  # forward_speed's V^ ~ U(0.1, 1.0), as that task draws it
     assert v.min() >= 0.1 and v.max() <= 1.0
-    assert within(v.mean(), 0.55, 0.9 / math.sqrt(12 * v.size)) and v.std() == pytest.approx(0.9 / math.sqrt(12), rel=0.05)
+    assert within(v.mean(), 0.55, 0.9 / math.sqrt(12 * v.size))
+    assert v.std() == pytest.approx(0.9 / math.sqrt(12), rel=0.05)
     # The others: uniform in the ranges, per axis (mean and std of U(a, b)).
     u = c[~paper]
     for axis, (low, high) in enumerate([task.command_ranges.vx, task.command_ranges.vy, task.command_ranges.wz]):
