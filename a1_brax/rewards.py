@@ -50,7 +50,7 @@ def velocity(x: RewardInputs, task: TaskConfig) -> jax.Array:
 
 
 def transverse_rotation(x: RewardInputs, task: TaskConfig) -> jax.Array:
-    return x.k_c * tasks.transverse_rotation(task, x.lin_vel, x.ang_vel)
+    return x.k_c * tasks.transverse_rotation(task, x.lin_vel, x.ang_vel, x.command)
 
 
 def torso_height(x: RewardInputs, task: TaskConfig) -> jax.Array:

@@ -9,7 +9,8 @@
 `omni`:                        the command c = (V_x^, V_y^, W_z^) (3,), drawn per episode and every
                                `resample_every` steps (`sample_command`), appended to the observation;
                                r_velocity = exp(-|v_xy - c_xy|^2 / s2) * exp(-(W_z - c_z)^2 / s2),
-                               s2 = `tracking_sigma_sq`; r_transverse_rotation = k_c * (W_x^2 + W_y^2).
+                               s2 = `tracking_sigma_sq`; r_transverse_rotation =
+                               k_c * (|v_xy - c_xy|^2 + (W_z - c_z)^2).
 The paper tasks' command is a scalar (V^ or W^); `command_vector` writes any task's command as the
 omni 3-vector (forward: (V^, 0, 0), backward: (-V^, 0, 0), turn_cw: (0, 0, -W^), ...).
 Velocities are the torso's, in the torso frame (m/s, rad/s).
@@ -96,11 +97,14 @@ def velocity_reward(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array, co
     return jnp.clip(ang_vel[2] * task.direction / desired, 0.0, 1.0)
 
 
-def transverse_rotation(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array) -> jax.Array:
-    """() the squared velocities the task does not want (before k_c); omni tracks every planar
-    velocity, so only the roll and pitch rates are unwanted."""
+def transverse_rotation(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array,
+                        command: jax.Array) -> jax.Array:
+    """() the squared velocities the task does not want (before k_c). Omni commands every planar
+    velocity, so what it does not want is the planar velocity off the command:
+    |v_xy - c_xy|^2 + (W_z - c_z)^2, which on the paper tasks' axes that are commanded to zero is
+    the paper's term (docs/DESIGN.md)."""
     if task.kind == "omni":
-        return ang_vel[0] ** 2 + ang_vel[1] ** 2
+        return jnp.sum((lin_vel[:2] - command[:2]) ** 2) + (ang_vel[2] - command[2]) ** 2
     if task.kind == "turn":
         return lin_vel[0] ** 2 + lin_vel[1] ** 2
     return lin_vel[1] ** 2 + ang_vel[2] ** 2

@@ -68,7 +68,7 @@ def paper_terms(x: dict[str, np.ndarray], task) -> dict[str, np.ndarray]:
     if kind == "omni":
         c, s2 = x["command"], task.tracking_sigma_sq
         vel = np.exp(-((vx - c[:, 0]) ** 2 + (vy - c[:, 1]) ** 2) / s2) * np.exp(-((wz - c[:, 2]) ** 2) / s2)
-        transverse = x["ang_vel"][:, 0] ** 2 + x["ang_vel"][:, 1] ** 2
+        transverse = (vx - c[:, 0]) ** 2 + (vy - c[:, 1]) ** 2 + (wz - c[:, 2]) ** 2
     elif kind == "linear":
         vel = np.clip(vx * direction / desired, 0.0, 1.0)
         transverse = vy**2 + wz**2
@@ -147,13 +147,20 @@ def test_velocity_term_hand_values(kind, direction):
 
 def test_transverse_is_the_unwanted_motion():
     lin = jnp.array([0.5, 0.2, 0.7])  # V_z never enters
-    ang = jnp.array([0.4, 0.6, 0.3])  # W_x, W_y enter only for omni, which tracks every planar velocity
+    ang = jnp.array([0.4, 0.6, 0.3])  # W_x, W_y never enter
     linear = load_config("forward").task
     turn = load_config("turn_cw").task
     omni = load_config("omni").task
-    assert float(tasks.transverse_rotation(linear, lin, ang)) == pytest.approx(0.2**2 + 0.3**2)
-    assert float(tasks.transverse_rotation(turn, lin, ang)) == pytest.approx(0.5**2 + 0.2**2)
-    assert float(tasks.transverse_rotation(omni, lin, ang)) == pytest.approx(0.4**2 + 0.6**2)
+    speed = jnp.asarray(0.8)
+    assert float(tasks.transverse_rotation(linear, lin, ang, speed)) == pytest.approx(0.2**2 + 0.3**2)
+    assert float(tasks.transverse_rotation(turn, lin, ang, speed)) == pytest.approx(0.5**2 + 0.2**2)
+    # omni: the planar velocity off the command (V_x - 0.8)^2 + (V_y - 0)^2 + (W_z - (-0.5))^2
+    command = jnp.array([0.8, 0.0, -0.5])
+    assert float(tasks.transverse_rotation(omni, lin, ang, command)) == pytest.approx(0.3**2 + 0.2**2 + 0.8**2)
+    # on the forward command it is the paper's forward term plus the forward-speed error
+    forward_command = jnp.array([0.8, 0.0, 0.0])
+    assert float(tasks.transverse_rotation(omni, lin, ang, forward_command)) == pytest.approx(
+        float(tasks.transverse_rotation(linear, lin, ang, speed)) + 0.3**2)
 
 
 def test_omni_velocity_term_hand_values():
