@@ -109,6 +109,36 @@ def _rotation(angle: jax.Array) -> jax.Array:
     return jnp.array([[c, -s], [s, c]])
 
 
+SKILLS = ("forward", "turn_ccw", "turn_cw")  # the paper's specialists that `--skills` composes
+
+
+def skill_index(command: jax.Array, gains: PursuitGains) -> jax.Array:
+    """() which specialist acts on a pursuit command (3,): 0 `forward` while the waypoint is
+    within 60 degrees of the heading (V_x^ >= v_max / 2 outside the slow radius), else 1
+    `turn_ccw` (W_z^ > 0) or 2 `turn_cw`."""
+    turn = jnp.where(command[2] > 0, 1, 2)
+    return jnp.where(command[0] >= 0.5 * gains.v_max, 0, turn)
+
+
+def omni_actor(env: A1Env, policy):
+    """`act(state, command) -> (state, action)` for an omni policy: the command goes into the
+    state (`info["command"]` and the observation) and the policy reads it."""
+    def act(state, command):
+        state = env.with_command(state, command)
+        return state, policy(state.obs, jax.random.PRNGKey(0))[0]
+    return act
+
+
+def skill_actor(policies: tuple, gains: PursuitGains):
+    """`act(state, command) -> (state, action)` that hands the step to one of the specialists
+    (forward, turn_ccw, turn_cw; 49-dim observations, no command) by `skill_index`: the
+    paper's section 6 idea of a higher level that picks among the learned skills."""
+    def act(state, command):
+        actions = jnp.stack([p(state.obs, jax.random.PRNGKey(0))[0] for p in policies])
+        return state, actions[skill_index(command, gains)]
+    return act
+
+
 def parse_waypoints(text: str) -> np.ndarray:
     """(K, 2) waypoints (m) from "x,y x,y ..."; ValueError naming the bad entry."""
     points = []
@@ -123,9 +153,10 @@ def parse_waypoints(text: str) -> np.ndarray:
     return np.array(points, np.float64)
 
 
-def run_trials(env: A1Env, policy, waypoints: np.ndarray, trials: int, max_steps: int,
+def run_trials(env: A1Env, act, waypoints: np.ndarray, trials: int, max_steps: int,
                gains: PursuitGains = PursuitGains(), seed: int = 0, keep_qpos: bool = False) -> dict:
-    """Runs `trials` worlds for `max_steps` control steps towards `waypoints` (K, 2) (start frame).
+    """Runs `trials` worlds for `max_steps` control steps towards `waypoints` (K, 2) (start frame),
+    `act(state, command) -> (state, action)` (`omni_actor` or `skill_actor`) acting.
 
     Returns numpy arrays: reached_at (trials, K) the control step after which each waypoint was
     reached (-1: never), fell (trials,), path (trials, max_steps + 1, 2) m in the start frame
@@ -143,8 +174,7 @@ def run_trials(env: A1Env, policy, waypoints: np.ndarray, trials: int, max_steps
         def body(carry, t):
             state, index, alive, reached_at, xy, frame = carry
             command = waypoint_command(torso_pose(state.pipeline_state.qpos), targets, index, gains)
-            state = env.with_command(state, command)
-            action, _ = policy(state.obs, jax.random.PRNGKey(0))
+            state, action = act(state, command)
             state = env.step(state, action)
             # Where this step ended: the metrics are read before the automatic reset of a world
             # whose episode ended (its pipeline_state is then the new episode's).
@@ -231,7 +261,11 @@ def plot_paths(waypoints: np.ndarray, paths: np.ndarray, reach_radius: float, pa
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Drive an omni A1 policy through waypoints with a pursuit law.")
-    parser.add_argument("--checkpoint", type=Path, required=True, help="omni run directory or policy.msgpack")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", type=Path, help="omni run directory or policy.msgpack")
+    source.add_argument("--skills", type=Path, metavar="DIR",
+                        help=f"instead of omni: the specialists {', '.join(SKILLS)} (DIR/<task>.msgpack, "
+                             "e.g. policies), one picked per step by the pursuit command")
     parser.add_argument("--waypoints", required=True,
                         help='"x,y x,y ..." in m, in the start frame (start at 0,0 facing +x)')
     parser.add_argument("--trials", type=int, default=20)
@@ -250,24 +284,32 @@ def main(argv: list[str] | None = None) -> int:
         waypoints = parse_waypoints(args.waypoints)
         overrides = {"task.resample_every": 0, "env.episode_length": args.max_steps,
                      "env.arena_half_size": float(np.abs(waypoints).max()) + ARENA_MARGIN}
-        cfg, env, policy, update = load_for_eval(args.checkpoint, None, overrides)
-        if cfg.task.kind != "omni":
-            raise checkpoint.CheckpointError(
-                f"{args.checkpoint} holds a policy for task '{cfg.task.name}' ({env.observation_size} "
-                "observations); navigation needs an omni policy (52 observations ending in the command "
-                "(V_x^, V_y^, W_z^)): make train TASK=omni")
+        if args.skills is not None:
+            loaded = [load_for_eval(args.skills / f"{task}.msgpack", task, overrides) for task in SKILLS]
+            cfg, env, _, update = loaded[0]
+            act = skill_actor(tuple(policy for _, _, policy, _ in loaded), gains)
+            source = args.skills
+        else:
+            cfg, env, policy, update = load_for_eval(args.checkpoint, None, overrides)
+            if cfg.task.kind != "omni":
+                raise checkpoint.CheckpointError(
+                    f"{args.checkpoint} holds a policy for task '{cfg.task.name}' ({env.observation_size} "
+                    "observations); navigation needs an omni policy (52 observations ending in the command "
+                    "(V_x^, V_y^, W_z^)): make train TASK=omni, or --skills policies")
+            act = omni_actor(env, policy)
+            source = args.checkpoint
     except (ValueError, ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / "navigate"
+    out_dir = args.out or (source if source.is_dir() else source.parent) / "navigate"
     out_dir.mkdir(parents=True, exist_ok=True)
     print(f"navigating {len(waypoints)} waypoints (policy after {update} updates) on {jax.devices()[0]}: "
           f"{args.trials} trials of up to {args.max_steps} steps, k_c = 1", flush=True)
-    trials = run_trials(env, policy, waypoints, args.trials, args.max_steps, gains, args.seed,
+    trials = run_trials(env, act, waypoints, args.trials, args.max_steps, gains, args.seed,
                         keep_qpos=args.video is not None)
     summary = summarize(waypoints, trials, cfg.env.ctrl_dt)
     figure = plot_paths(waypoints, trials["path"], gains.reach_radius, out_dir / "navigate_paths.png")
-    result = {"checkpoint": str(args.checkpoint), "update": update, "device": str(jax.devices()[0]),
+    result = {"checkpoint": str(source), "skills": args.skills is not None, "update": update, "device": str(jax.devices()[0]),
               "engine": args.engine, "max_steps": args.max_steps, "ctrl_dt": cfg.env.ctrl_dt, "seed": args.seed,
               "gains": dataclasses.asdict(gains), **summary, "figure": str(figure)}
     if args.video is not None:

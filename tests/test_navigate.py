@@ -142,3 +142,27 @@ def test_cli_refuses_a_specialist_and_bad_waypoints(tiny_policies, capsys):
     assert "task 'forward' (49 observations)" in err and "needs an omni policy" in err
     assert navigate.main(["--checkpoint", str(tiny_policies["omni"]), "--waypoints", "1,0 x"]) == 2
     assert "not 'x,y'" in capsys.readouterr().err
+
+
+def test_skill_index_picks_forward_ahead_and_the_turn_towards_the_waypoint():
+    ahead = command([0.0, 0.0, 0.0], [2.0, 0.0])  # V_x^ = v_max
+    left_behind = command([0.0, 0.0, 0.0], [-1.0, 1.0])  # V_x^ = 0, W_z^ > 0
+    right_abeam = command([0.0, 0.0, 0.0], [0.0, -2.0])  # V_x^ = 0, W_z^ < 0
+    off_50_degrees = command([0.0, 0.0, 0.0], [2 * math.cos(0.87), 2 * math.sin(0.87)])  # cos > 1/2
+    off_70_degrees = command([0.0, 0.0, 0.0], [2 * math.cos(1.22), 2 * math.sin(1.22)])  # cos < 1/2
+    picks = [int(navigate.skill_index(jnp.asarray(c), GAINS))
+             for c in (ahead, left_behind, right_abeam, off_50_degrees, off_70_degrees)]
+    assert picks == [0, 1, 2, 0, 1]  # forward, turn_ccw, turn_cw, forward, turn_ccw
+    assert navigate.SKILLS == ("forward", "turn_ccw", "turn_cw")
+
+
+def test_cli_with_the_shipped_skills(tmp_path):
+    """The shipped specialists, composed: a short trial towards a waypoint straight ahead."""
+    policies = navigate.Path(__file__).resolve().parents[1] / "policies"
+    rc = navigate.main(["--skills", str(policies), "--waypoints", "0.5,0", "--trials", "2",
+                        "--max-steps", "150", "--out", str(tmp_path)])
+    assert rc == 0
+    result = json.loads((tmp_path / "navigate.json").read_text())
+    assert result["skills"] is True and result["trials"] == 2
+    # 0.5 m straight ahead at about 1 m/s: both trials reach it well within the 1.5 s.
+    assert result["reach_rate"] == 1.0 and result["waypoints"][0]["time_s"]["mean"] < 1.4
