@@ -583,7 +583,8 @@ def test_omni_command_is_redrawn_in_the_step_and_rewarded(omni_env):
         assert float(new.metrics["reward/velocity"]) == pytest.approx(cfg.reward.velocity * r_vel,
                                                                     rel=1e-3, abs=1e-6)
         assert float(new.metrics["reward/transverse_rotation"]) == pytest.approx(
-            cfg.reward.transverse_rotation * (w[0] ** 2 + w[1] ** 2), rel=1e-3, abs=1e-6)
+            cfg.reward.transverse_rotation * ((v[0] - c[0]) ** 2 + (v[1] - c[1]) ** 2 + (w[2] - c[2]) ** 2),
+            rel=1e-3, abs=1e-6)
         errors = [float(new.metrics[f"velocity/error_{a}"]) for a in ("vx", "vy", "wz")]
         np.testing.assert_allclose(errors, np.abs([v[0] - c[0], v[1] - c[1], w[2] - c[2]]), atol=1e-4)
     # The rollout tracks something: the velocity term is not trivially 0 or 1.
