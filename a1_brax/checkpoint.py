@@ -78,9 +78,9 @@ class CheckpointManager:
         step = int(ts.update)
         self._manager.save(step, args=ocp.args.StandardSave(_to_savable(ts)), force=True)
         self._manager.wait_until_finished()
-        save_policy(self.run_dir / POLICY_FILE, cfg, ts.params, ts.normalizer, step)
-        (self.run_dir / SNAPSHOT_DIR).mkdir(exist_ok=True)
-        save_policy(snapshot_path(self.run_dir, step), cfg, ts.params, ts.normalizer, step)
+        snapshot = snapshot_path(self.run_dir, step)
+        save_policy(snapshot, cfg, ts.params, ts.normalizer, step)
+        _atomic_write(self.run_dir / POLICY_FILE, snapshot.read_bytes())  # serialised once
 
     def latest_step(self) -> int | None:
         return self._manager.latest_step()

@@ -37,10 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     if not paths:
         print(f"error: no policy snapshots under {args.run_dir / checkpoint.SNAPSHOT_DIR}", file=sys.stderr)
         return 2
+    rollout = native.rollout_episodes if args.engine == "mujoco" else evaluation.rollout_episodes
     rows = []
     for path in paths:
         cfg, env, policy, update = evaluation.load_for_eval(path, args.task)
-        rollout = native.rollout_episodes if args.engine == "mujoco" else evaluation.rollout_episodes
         row = evaluation.summarize(cfg, rollout(env, policy, args.episodes, args.seed), args.engine)
         row["update"] = update
         rows.append(row)
