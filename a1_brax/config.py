@@ -145,6 +145,9 @@ class TrainConfig:
     # Data parallelism: worlds split over this many devices per process (0: all local devices);
     # checked against the machine by `train.make_train` (docs/DESIGN.md, "Several devices").
     devices: int
+    # Warm start: a policy file (`policies/<task>.msgpack`, a run's policy.msgpack) whose actor
+    # and log-std the run starts from; "" trains from scratch (train.warm_start).
+    init_policy: str
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,7 +173,11 @@ class TaskConfig:
     command_obs: str
     paper_command_prob: float  # omni: probability that a draw is one of the five paper commands
     command_ranges: CommandRangesConfig  # omni: the other draws, uniform in these ranges
-    tracking_sigma_sq: float  # omni: sigma^2 of the velocity term's kernels, (m/s)^2 and (rad/s)^2
+    # omni: the velocity term's kernel, "linear" (1 - |error| / max(|command|, floor), clipped at 0)
+    # or "gaussian" (exp(-error^2 / tracking_sigma_sq)), for the planar velocity times the yaw rate.
+    tracking_kernel: str
+    tracking_floor: tuple[float, float]  # linear kernel: the smallest scales, m/s (planar) and rad/s (yaw)
+    tracking_sigma_sq: float  # gaussian kernel: sigma^2, (m/s)^2 and (rad/s)^2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,6 +202,7 @@ ALLOWED = {
     "ppo.activation": ("elu", "relu", "tanh", "swish"),
     "task.kind": ("linear", "speed", "turn", "omni"),
     "task.command_obs": ("auto", "vector"),
+    "task.tracking_kernel": ("linear", "gaussian"),
     "task.direction": (1.0, -1.0),
 }
 POSITIVE = (
@@ -333,6 +341,8 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key 'task.desired_speed' must be > 0, got {cfg.task.desired_speed}")
     if cfg.task.resample_every < 0:
         raise ConfigError(f"config key 'task.resample_every' must be >= 0 (0: never), got {cfg.task.resample_every}")
+    if not min(cfg.task.tracking_floor) > 0.0:
+        raise ConfigError(f"config key 'task.tracking_floor' must be [m/s, rad/s], both > 0, got {list(cfg.task.tracking_floor)}")
     for axis in ("vx", "vy", "wz"):
         low, high = getattr(cfg.task.command_ranges, axis)
         if not low <= high:

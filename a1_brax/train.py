@@ -390,6 +390,44 @@ def make_mesh(cfg: Config) -> Mesh | None:
     return Mesh(np.array(devices), (WORLD_AXIS,))
 
 
+def warm_start(trainer: Trainer, ts: TrainingState, policy_path: Path) -> TrainingState:
+    """`ts` with the actor and log-std of the saved policy at `policy_path`; the critic and the
+    rest stay as `init` made them, and the optimiser restarts at the new parameters.
+
+    The loaded policy must have this run's hidden sizes and activation, and its observations
+    must be the first ones of this run's (the 49 of every task come first; a task's command is
+    appended after them): the inputs it lacks (e.g. omni's 3-vector command after a `forward`
+    policy's 49) get zero weights, so the warm-started policy acts exactly as the loaded one
+    until training changes it. Raises `CheckpointError` naming what does not match.
+    """
+    loaded_cfg, loaded, normalizer, _ = checkpoint.load_policy(policy_path)
+    old = np.asarray(normalizer.mean).shape[0]
+    new = trainer.env.observation_size
+    for key in ("hidden_sizes", "activation"):
+        if getattr(loaded_cfg.ppo, key) != getattr(trainer.cfg.ppo, key):
+            raise checkpoint.CheckpointError(
+                f"{policy_path} has ppo.{key} = {getattr(loaded_cfg.ppo, key)!r}, this run "
+                f"{getattr(trainer.cfg.ppo, key)!r}: set ppo.{key} to match to warm-start from it")
+    mean, std = (np.asarray(a) for a in trainer.env.obs_normalizer())
+    if old > new or not (np.allclose(normalizer.mean, mean[:old]) and np.allclose(normalizer.std, std[:old])):
+        raise checkpoint.CheckpointError(
+            f"{policy_path} observes {old} values with another normalisation than this run's first "
+            f"{min(old, new)} (of {new}): its observations are not a prefix of this task's")
+    actor = jax.tree.map(np.asarray, loaded["actor"])
+    first = actor["params"]["Dense_0"]["kernel"]
+    actor["params"]["Dense_0"]["kernel"] = np.concatenate(
+        [first, np.zeros((new - old, first.shape[1]), first.dtype)])
+    fresh = jax.device_get(ts.params)
+    shapes = lambda tree: jax.tree.map(np.shape, tree)
+    if shapes(actor) != shapes(fresh["actor"]):
+        raise checkpoint.CheckpointError(f"{policy_path}: actor parameters {shapes(actor)} do not "
+                                         f"fit this run's {shapes(fresh['actor'])}")
+    params = {**ts.params, "actor": jax.tree.map(jnp.asarray, actor),
+              "log_std": jnp.asarray(loaded["log_std"], jnp.float32)}
+    ts = ts.replace(params=params, opt_state=trainer.optimizer.init(params))
+    return trainer.place(ts)
+
+
 def make_train(cfg: Config) -> Trainer:
     mesh = make_mesh(cfg)
     env = make_env(cfg)
@@ -433,6 +471,8 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
     if not resume and (Path(run_dir) / checkpoint.CONFIG_FILE).exists():
         raise checkpoint.CheckpointError(
             f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
+    if not resume and cfg.train.init_policy and not Path(cfg.train.init_policy).is_file():
+        raise checkpoint.CheckpointError(f"train.init_policy: no policy file at {cfg.train.init_policy}")
     trainer = make_train(cfg)
     main_process = jax.process_index() == 0
     quiet = quiet or not main_process
@@ -446,8 +486,13 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
         ts = trainer.place(manager.restore_latest(ts))
         if main_process:
             print(f"resumed {run_dir} at update {int(ts.update)}", flush=True)
-    elif main_process:
-        checkpoint.write_config(run_dir, cfg)
+    else:
+        if cfg.train.init_policy:
+            ts = warm_start(trainer, ts, Path(cfg.train.init_policy))
+            if not quiet:
+                print(f"warm start: actor and log-std from {cfg.train.init_policy}", flush=True)
+        if main_process:
+            checkpoint.write_config(run_dir, cfg)
     total = cfg.train.num_updates
     chunk = cfg.train.updates_per_call
     run_chunk = jax.jit(trainer.run, static_argnums=1, donate_argnums=0)

@@ -566,7 +566,7 @@ def test_omni_command_is_redrawn_in_the_step_and_rewarded(omni_env):
     step's velocity term, transverse term and errors use the command the policy acted on."""
     cfg = omni_env.cfg
     assert cfg.task.resample_every == 3
-    s2 = cfg.task.tracking_sigma_sq
+    floor_v, floor_w = cfg.task.tracking_floor
     rollout = random_rollout(omni_env, num_steps=8, action_scale=0.5)
     for i, (prev, _, new) in enumerate(rollout):
         assert not float(new.done)
@@ -579,7 +579,8 @@ def test_omni_command_is_redrawn_in_the_step_and_rewarded(omni_env):
         qd = np.asarray(new.pipeline_state.qvel, np.float64)
         v, w = _quat2mat(q[3:7]).T @ qd[:3], qd[3:6]
         c = before.astype(np.float64)
-        r_vel = math.exp(-((v[0] - c[0]) ** 2 + (v[1] - c[1]) ** 2) / s2) * math.exp(-((w[2] - c[2]) ** 2) / s2)
+        r_vel = (max(1 - math.hypot(v[0] - c[0], v[1] - c[1]) / max(math.hypot(c[0], c[1]), floor_v), 0)
+                 * max(1 - abs(w[2] - c[2]) / max(abs(c[2]), floor_w), 0))
         assert float(new.metrics["reward/velocity"]) == pytest.approx(cfg.reward.velocity * r_vel,
                                                                     rel=1e-3, abs=1e-6)
         assert float(new.metrics["reward/transverse_rotation"]) == pytest.approx(

@@ -3,10 +3,12 @@
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from a1_brax import checkpoint, train
+from a1_brax import networks as nets
 from a1_brax.config import load_config
 
 TINY = {
@@ -76,6 +78,9 @@ def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
     assert train.main(["--resume", str(tmp_path / "nowhere")]) == 2
     assert train.main(args + ["--run-dir", str(run_dir)]) == 2  # never trains over an existing run
     assert "--resume" in capsys.readouterr().err
+    assert train.main(args + ["--run-dir", str(tmp_path / "warm"), "--set", "train.init_policy=nowhere.msgpack"]) == 2
+    assert "no policy file at nowhere.msgpack" in capsys.readouterr().err
+    assert not (tmp_path / "warm" / "config.json").exists()
 
 
 def test_learns_to_walk_forward_on_the_velocity_signal():
@@ -91,3 +96,60 @@ def test_learns_to_walk_forward_on_the_velocity_signal():
     r = np.asarray(metrics["reward/velocity"])
     assert v[-5:].mean() > v[:5].mean() + 0.15, v
     assert r[-5:].mean() > r[:5].mean(), r
+
+
+# --- warm start (train.init_policy) ----------------------------------------------------------
+def _fresh_state(trainer, seed: int = 0) -> train.TrainingState:
+    """A training state without env worlds: all that `warm_start` reads or writes."""
+    key = jax.random.PRNGKey(seed)
+    params = nets.init_params(key, trainer.networks, trainer.env.observation_size, trainer.cfg.ppo)
+    mean, std = trainer.env.obs_normalizer()
+    return train.TrainingState(params=params, opt_state=trainer.optimizer.init(params),
+                               normalizer=nets.Normalizer(mean=mean, std=std), env_state=None,
+                               rng=key, update=jnp.zeros((), jnp.int32))
+
+
+@pytest.fixture(scope="module")
+def forward_policy_file(tiny, tmp_path_factory):
+    """A tiny forward policy (49 observations) with weights that are not an init's."""
+    cfg, trainer, _, _ = tiny
+    ts = _fresh_state(trainer, seed=3)
+    leaves, treedef = jax.tree.flatten(ts.params)
+    keys = jax.random.split(jax.random.PRNGKey(4), len(leaves))
+    params = jax.tree.unflatten(treedef, [x + 0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])
+    path = tmp_path_factory.mktemp("warm") / "forward.msgpack"
+    checkpoint.save_policy(path, cfg, params, ts.normalizer, update=7)
+    return path, params
+
+
+def test_warm_start_omni_acts_as_the_loaded_forward_policy(forward_policy_file):
+    path, loaded = forward_policy_file
+    trainer = train.make_train(load_config("omni", TINY))
+    fresh = _fresh_state(trainer, seed=5)
+    ts = train.warm_start(trainer, fresh, path)
+    obs = np.random.default_rng(0).normal(size=(16, 52)).astype(np.float32) * 0.5
+    omni_mean, log_std = nets.action_distribution(trainer.networks, ts.normalizer, ts.params, jnp.asarray(obs))
+    forward_networks = nets.make_networks(12, load_config("forward", TINY).ppo)
+    forward_norm = nets.Normalizer(mean=ts.normalizer.mean[:49], std=ts.normalizer.std[:49])
+    want, _ = nets.action_distribution(forward_networks, forward_norm, loaded, jnp.asarray(obs[:, :49]))
+    np.testing.assert_allclose(np.asarray(omni_mean), np.asarray(want), rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(log_std), np.asarray(loaded["log_std"]))
+    jax.tree.map(np.testing.assert_array_equal, ts.params["critic"], fresh.params["critic"])  # critic: fresh
+    adam = ts.opt_state.inner_state[1][0]  # clip_by_global_norm, then adam's (count, mu, nu)
+    assert int(adam.count) == 0 and all(float(jnp.abs(m).max()) == 0 for m in jax.tree.leaves(adam.mu))
+
+
+def test_warm_start_rejects_a_policy_that_does_not_fit(forward_policy_file, tiny):
+    path, _ = forward_policy_file
+    wider = train.make_train(load_config("omni", {**TINY, "ppo.hidden_sizes": [64, 64]}))
+    with pytest.raises(checkpoint.CheckpointError, match=r"ppo\.hidden_sizes"):
+        train.warm_start(wider, _fresh_state(wider), path)
+    omni = train.make_train(load_config("omni", TINY))  # 52 observations into forward's 49: no
+    omni_path = path.parent / "omni.msgpack"
+    state = _fresh_state(omni)
+    checkpoint.save_policy(omni_path, omni.cfg, state.params, state.normalizer, update=1)
+    _, forward_trainer, _, _ = tiny
+    with pytest.raises(checkpoint.CheckpointError, match="not a prefix"):
+        train.warm_start(forward_trainer, _fresh_state(forward_trainer), omni_path)
+    with pytest.raises(checkpoint.CheckpointError, match="no policy at"):
+        train.warm_start(forward_trainer, _fresh_state(forward_trainer), path.parent / "missing.msgpack")

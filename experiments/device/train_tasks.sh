@@ -3,18 +3,25 @@
 # PARALLEL=1 trains all tasks at once, one process each on the same GPU (each gets 1/n of its
 # memory): the compiles overlap on the CPU cores and the GPU sees n x the worlds.
 # Usage there: TASKS="forward backward" PARALLEL=1 bash experiments/device/train_tasks.sh
-# Brings back $OUT/<task>-<profile>.tar.gz (config, metrics, policy snapshots, log; no
-# checkpoints) and env_speed.json.
+# A TASKS entry "task+label" is a variant: it trains `task` into runs/device/task+label-<profile>
+# with the extra arguments in $ARGS_label, e.g.
+#   TASKS="omni omni+paper" ARGS_paper="--set task.paper_command_prob=1.0" PARALLEL=1 bash ...
+# A run whose directory already holds checkpoints (carried back in) is resumed, not restarted.
+# Brings back $OUT/<entry>-<profile>.tar.gz (config, metrics, policy snapshots, log; the
+# checkpoints too with KEEP_CHECKPOINTS=1, to resume in a later call) and env_speed.json.
 source experiments/device/setup.sh || exit 1
 budget=${BUDGET:-400}
 profile=${PROFILE:-fast}
 tasks=(${TASKS:-forward})
 mkdir -p runs/device
 
-train_one() {  # task seconds
-  timeout "$2" python3 -m a1_brax.train --task "$1" --profile "$profile" \
-    --run-dir "runs/device/$1-$profile" $TRAIN_ARGS 2>&1 | grep --line-buffered -v "warp" \
-    > "runs/device/$1-$profile/train.log"
+train_one() {  # entry seconds
+  local task=${1%%+*} label= dir="runs/device/$1-$profile" extra= start
+  [ "$task" != "$1" ] && label=${1#*+} && extra="ARGS_$label" && extra=${!extra}
+  start="--run-dir $dir"
+  [ -d "$dir/checkpoints" ] && [ -n "$(ls "$dir/checkpoints")" ] && start="--resume $dir"
+  timeout "$2" python3 -m a1_brax.train --task "$task" --profile "$profile" $start \
+    $TRAIN_ARGS $extra 2>&1 | grep --line-buffered -v "warp" >> "$dir/train.log"
 }
 
 for task in "${tasks[@]}"; do mkdir -p "runs/device/$task-$profile"; done
@@ -33,7 +40,8 @@ else
   done
 fi
 for task in "${tasks[@]}"; do
-  tar czf "$OUT/$task-$profile.tar.gz" --exclude=checkpoints --exclude=tb -C runs/device "$task-$profile"
+  exclude=--exclude=checkpoints; [ "${KEEP_CHECKPOINTS:-0}" = 1 ] && exclude=
+  tar czf "$OUT/$task-$profile.tar.gz" $exclude --exclude=tb -C runs/device "$task-$profile"
 done
 if [ -n "${BENCH_WORLDS:-}" ]; then
   timeout "${BENCH_SECONDS:-150}" python3 experiments/bench_env.py --task forward \
