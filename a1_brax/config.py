@@ -127,6 +127,9 @@ class PPOConfig:
     lr_factor: float
     lr_min: float
     lr_max: float
+    # > 0: the critic trains with its own Adam at this fixed rate, and the KL rule sets the
+    # policy's (actor, log-std) rate alone; 0: one rate for both, the paper's (docs/DESIGN.md).
+    critic_learning_rate: float
     num_epochs: int
     num_minibatches: int
     hidden_sizes: tuple[int, ...]
@@ -339,6 +342,8 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key 'task.speed_range' must be [low, high] with 0 <= low < high, got {list(cfg.task.speed_range)}")
     if cfg.task.desired_speed <= 0.0:
         raise ConfigError(f"config key 'task.desired_speed' must be > 0, got {cfg.task.desired_speed}")
+    if cfg.ppo.critic_learning_rate < 0.0:
+        raise ConfigError(f"config key 'ppo.critic_learning_rate' must be >= 0 (0: the policy's), got {cfg.ppo.critic_learning_rate}")
     if cfg.task.resample_every < 0:
         raise ConfigError(f"config key 'task.resample_every' must be >= 0 (0: never), got {cfg.task.resample_every}")
     if not min(cfg.task.tracking_floor) > 0.0:

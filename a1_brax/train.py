@@ -116,22 +116,42 @@ class Rollout:
 
 def make_optimizer(cfg) -> optax.GradientTransformation:
     """Adam with global-norm clipping; the learning rate is an injected hyperparameter so that
-    the KL rule can change it inside jit."""
-    return optax.inject_hyperparams(
-        lambda learning_rate: optax.chain(
-            optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(learning_rate)
-        )
-    )(learning_rate=cfg.learning_rate)
+    the KL rule can change it inside jit. With `critic_learning_rate > 0` the policy (actor,
+    log-std) and the critic are two such optimisers, each clipped on its own gradient norm, and
+    only the policy's rate is injected (the critic's is fixed)."""
+    def adam(learning_rate):
+        return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(learning_rate))
+
+    policy = optax.inject_hyperparams(adam)(learning_rate=cfg.learning_rate)
+    if cfg.critic_learning_rate == 0.0:
+        return policy
+    return optax.multi_transform({"policy": policy, "critic": adam(cfg.critic_learning_rate)}, _param_groups)
+
+
+def _param_groups(params: dict) -> dict:
+    return {name: jax.tree.map(lambda _: "critic" if name == "critic" else "policy", sub)
+            for name, sub in params.items()}
+
+
+def _policy_state(opt_state):
+    """The optimiser state that holds the injected (policy) learning rate."""
+    if hasattr(opt_state, "hyperparams"):
+        return opt_state
+    return opt_state.inner_states["policy"].inner_state  # multi_transform's MaskedState
 
 
 def learning_rate(opt_state) -> jax.Array:
-    return opt_state.hyperparams["learning_rate"]
+    """() the policy's learning rate, as the KL rule last set it."""
+    return _policy_state(opt_state).hyperparams["learning_rate"]
 
 
 def _set_learning_rate(opt_state, lr):
-    hyper = dict(opt_state.hyperparams)
-    hyper["learning_rate"] = lr
-    return opt_state._replace(hyperparams=hyper)
+    policy = _policy_state(opt_state)
+    policy = policy._replace(hyperparams={**policy.hyperparams, "learning_rate": lr})
+    if hasattr(opt_state, "hyperparams"):
+        return policy
+    masked = opt_state.inner_states["policy"]._replace(inner_state=policy)
+    return opt_state._replace(inner_states={**opt_state.inner_states, "policy": masked})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -170,6 +170,7 @@ def test_omni_task_keys():
         ("task.paper_command_prob", 1.5, "[0, 1]"),
         ("task.tracking_sigma_sq", 0.0, "> 0"),
         ("task.tracking_kernel", "huber", "'linear', 'gaussian'"),
+        ("ppo.critic_learning_rate", -1e-3, ">= 0"),
         ("task.tracking_floor", [0.5, 0.0], "both > 0"),
         ("task.command_ranges.vx", [1.0, -1.0], "low <= high"),
         ("task.command_ranges.wz", 1.2, "list"),

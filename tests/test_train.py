@@ -153,3 +153,24 @@ def test_warm_start_rejects_a_policy_that_does_not_fit(forward_policy_file, tiny
         train.warm_start(forward_trainer, _fresh_state(forward_trainer), omni_path)
     with pytest.raises(checkpoint.CheckpointError, match="no policy at"):
         train.warm_start(forward_trainer, _fresh_state(forward_trainer), path.parent / "missing.msgpack")
+
+
+def test_critic_learning_rate_splits_the_optimiser():
+    """ppo.critic_learning_rate > 0: the critic takes Adam steps at its fixed rate while the KL
+    rule's rate (set with _set_learning_rate) moves only the actor and the log-std. Adam's
+    first step is -rate * sign(gradient) per parameter, so the rates are read off directly."""
+    params = {"actor": {"w": jnp.ones(3)}, "critic": {"w": jnp.ones(2)}, "log_std": jnp.zeros(2)}
+    grads = {"actor": {"w": jnp.array([1.0, -2.0, 3.0])}, "critic": {"w": jnp.array([50.0, -0.1])},
+             "log_std": jnp.array([0.5, -0.5])}
+    shared = train.make_optimizer(load_config("forward").ppo)
+    updates, _ = shared.update(grads, shared.init(params), params)
+    np.testing.assert_allclose(updates["critic"]["w"], [-5e-4, 5e-4], rtol=1e-4)  # one rate: 5e-4
+    split = train.make_optimizer(load_config("forward", {"ppo.critic_learning_rate": 1e-3}).ppo)
+    state = split.init(params)
+    assert float(train.learning_rate(state)) == pytest.approx(5e-4)
+    state = train._set_learning_rate(state, jnp.asarray(2e-5))
+    assert float(train.learning_rate(state)) == pytest.approx(2e-5)
+    updates, _ = split.update(grads, state, params)
+    np.testing.assert_allclose(updates["actor"]["w"], [-2e-5, 2e-5, -2e-5], rtol=1e-4)
+    np.testing.assert_allclose(updates["log_std"], [-2e-5, 2e-5], rtol=1e-4)
+    np.testing.assert_allclose(updates["critic"]["w"], [-1e-3, 1e-3], rtol=1e-4)
