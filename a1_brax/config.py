@@ -179,6 +179,9 @@ class TaskConfig:
     # omni: the velocity term's kernel, "linear" (1 - |error| / max(|command|, floor), clipped at 0)
     # or "gaussian" (exp(-error^2 / tracking_sigma_sq)), for the planar velocity times the yaw rate.
     tracking_kernel: str
+    # omni: how the planar and yaw kernels combine, "mean" ((k_xy + k_z) / 2, legged_gym's sum of
+    # tracking terms) or "product" (k_xy * k_z: 0 unless both axes track).
+    tracking_combine: str
     tracking_floor: tuple[float, float]  # linear kernel: the smallest scales, m/s (planar) and rad/s (yaw)
     tracking_sigma_sq: float  # gaussian kernel: sigma^2, (m/s)^2 and (rad/s)^2
 
@@ -206,6 +209,7 @@ ALLOWED = {
     "task.kind": ("linear", "speed", "turn", "omni"),
     "task.command_obs": ("auto", "vector"),
     "task.tracking_kernel": ("linear", "gaussian"),
+    "task.tracking_combine": ("mean", "product"),
     "task.direction": (1.0, -1.0),
 }
 POSITIVE = (

@@ -151,7 +151,7 @@ def test_value_checks(overrides, key):
 def test_omni_task_keys():
     task = load_config("omni").task
     assert (task.resample_every, task.paper_command_prob, task.tracking_sigma_sq) == (500, 0.5, 0.25)
-    assert (task.tracking_kernel, task.tracking_floor) == ("linear", (0.5, 1.0))
+    assert (task.tracking_kernel, task.tracking_combine, task.tracking_floor) == ("linear", "mean", (0.5, 1.0))
     assert task.command_ranges.vx == (-1.0, 1.0) and task.command_ranges.vy == (-0.5, 0.5)
     assert task.command_ranges.wz == (-1.2, 1.2) and task.command_obs == "auto"
     for name in PAPER_TASKS:  # the paper tasks keep one command per episode
@@ -170,6 +170,7 @@ def test_omni_task_keys():
         ("task.paper_command_prob", 1.5, "[0, 1]"),
         ("task.tracking_sigma_sq", 0.0, "> 0"),
         ("task.tracking_kernel", "huber", "'linear', 'gaussian'"),
+        ("task.tracking_combine", "sum", "'mean', 'product'"),
         ("ppo.critic_learning_rate", -1e-3, ">= 0"),
         ("task.tracking_floor", [0.5, 0.0], "both > 0"),
         ("task.command_ranges.vx", [1.0, -1.0], "low <= high"),
