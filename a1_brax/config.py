@@ -151,6 +151,9 @@ class TrainConfig:
     # Warm start: a policy file (`policies/<task>.msgpack`, a run's policy.msgpack) whose actor
     # and log-std the run starts from; "" trains from scratch (train.warm_start).
     init_policy: str
+    # Updates at the start of a run in which only the critic trains (actor and log-std frozen,
+    # the KL rule paused): lets a fresh critic fit a warm-started actor before that actor follows it.
+    critic_warmup_updates: int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -346,6 +349,8 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key 'task.speed_range' must be [low, high] with 0 <= low < high, got {list(cfg.task.speed_range)}")
     if cfg.task.desired_speed <= 0.0:
         raise ConfigError(f"config key 'task.desired_speed' must be > 0, got {cfg.task.desired_speed}")
+    if cfg.train.critic_warmup_updates < 0:
+        raise ConfigError(f"config key 'train.critic_warmup_updates' must be >= 0, got {cfg.train.critic_warmup_updates}")
     if cfg.ppo.critic_learning_rate < 0.0:
         raise ConfigError(f"config key 'ppo.critic_learning_rate' must be >= 0 (0: the policy's), got {cfg.ppo.critic_learning_rate}")
     if cfg.task.resample_every < 0:

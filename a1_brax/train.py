@@ -295,17 +295,25 @@ class Trainer:
         old_log_std = ts.params["log_std"]
         grad_fn = jax.grad(losses.compute_ppo_loss, has_aux=True)
 
+        # Critic warm-up (train.critic_warmup_updates): the policy's gradient is zeroed, so Adam
+        # (whose moments start at zero) leaves it exactly as it is, and the LR rule is paused.
+        policy_trains = ts.update >= self.cfg.train.critic_warmup_updates
+
         def minibatch_step(carry, xs):
             params, opt_state = carry
             mb, adv_stats = xs
             # Eq. (1): the KL between the rollout policy and the current one sets the LR.
             mean, log_std = nets.action_distribution(self.networks, ts.normalizer, params, mb.obs)
             kl = self._pmean(jnp.mean(losses.diagonal_gaussian_kl(mb.old_mean, old_log_std, mean, log_std)))
-            lr = losses.adapt_learning_rate(learning_rate(opt_state), kl, ppo)
+            lr = learning_rate(opt_state)
+            lr = jnp.where(policy_trains, losses.adapt_learning_rate(lr, kl, ppo), lr)
             opt_state = _set_learning_rate(opt_state, lr)
             grads, metrics = grad_fn(params, old_log_std, self.networks, ts.normalizer, mb, ppo,
                                      adv_stats)
             grads = self._pmean(grads)  # every device holds the same share of the minibatch
+            keep = policy_trains.astype(jnp.float32)
+            grads = {**grads, "actor": jax.tree.map(lambda g: g * keep, grads["actor"]),
+                     "log_std": grads["log_std"] * keep}
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             params = optax.apply_updates(params, updates)
             metrics = {**metrics, "ppo/kl": kl, "ppo/grad_norm": optax.global_norm(grads)}

@@ -172,6 +172,7 @@ def test_omni_task_keys():
         ("task.tracking_kernel", "huber", "'linear', 'gaussian'"),
         ("task.tracking_combine", "sum", "'mean', 'product'"),
         ("ppo.critic_learning_rate", -1e-3, ">= 0"),
+        ("train.critic_warmup_updates", -1, ">= 0"),
         ("task.tracking_floor", [0.5, 0.0], "both > 0"),
         ("task.command_ranges.vx", [1.0, -1.0], "low <= high"),
         ("task.command_ranges.wz", 1.2, "list"),

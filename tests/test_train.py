@@ -174,3 +174,21 @@ def test_critic_learning_rate_splits_the_optimiser():
     np.testing.assert_allclose(updates["actor"]["w"], [-2e-5, 2e-5, -2e-5], rtol=1e-4)
     np.testing.assert_allclose(updates["log_std"], [-2e-5, 2e-5], rtol=1e-4)
     np.testing.assert_allclose(updates["critic"]["w"], [-1e-3, 1e-3], rtol=1e-4)
+
+
+def test_critic_warmup_freezes_the_policy_and_the_lr_rule():
+    """train.critic_warmup_updates = 1: the first update changes the critic only (actor and
+    log-std bit for bit, the LR as configured); the second trains the policy again."""
+    cfg = load_config("forward", {**TINY, "train.critic_warmup_updates": 1, "ppo.critic_learning_rate": 1e-3})
+    trainer = train.make_train(cfg)
+    run = jax.jit(trainer.run, static_argnums=1)
+    ts0 = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    ts1, _ = run(ts0, 1)
+    for part in ("actor", "log_std"):
+        jax.tree.map(np.testing.assert_array_equal, ts1.params[part], ts0.params[part])
+    assert float(train.learning_rate(ts1.opt_state)) == pytest.approx(cfg.ppo.learning_rate)
+    moved = jax.tree.leaves(jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), ts1.params["critic"], ts0.params["critic"]))
+    assert max(moved) > 0
+    ts2, _ = run(ts1, 1)
+    moved = jax.tree.leaves(jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), ts2.params["actor"], ts1.params["actor"]))
+    assert max(moved) > 0
