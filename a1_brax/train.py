@@ -445,11 +445,10 @@ def warm_start(trainer: Trainer, ts: TrainingState, policy_path: Path) -> Traini
     first = actor["params"]["Dense_0"]["kernel"]
     actor["params"]["Dense_0"]["kernel"] = np.concatenate(
         [first, np.zeros((new - old, first.shape[1]), first.dtype)])
-    fresh = jax.device_get(ts.params)
-    shapes = lambda tree: jax.tree.map(np.shape, tree)
-    if shapes(actor) != shapes(fresh["actor"]):
+    shapes = lambda tree: jax.tree.map(np.shape, tree)  # shapes only: nothing leaves the device
+    if shapes(actor) != shapes(ts.params["actor"]):
         raise checkpoint.CheckpointError(f"{policy_path}: actor parameters {shapes(actor)} do not "
-                                         f"fit this run's {shapes(fresh['actor'])}")
+                                         f"fit this run's {shapes(ts.params['actor'])}")
     params = {**ts.params, "actor": jax.tree.map(jnp.asarray, actor),
               "log_std": jnp.asarray(loaded["log_std"], jnp.float32)}
     ts = ts.replace(params=params, opt_state=trainer.optimizer.init(params))
