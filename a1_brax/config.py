@@ -190,6 +190,21 @@ class TaskConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class DistillConfig:
+    """`python -m a1_brax.distill`: DAgger from paper-task specialists into one omni student."""
+
+    # Teacher policy files; a command goes to the first teacher whose own task issues it.
+    teachers: tuple[str, ...]
+    iterations: int  # rollouts, each followed by the supervised epochs
+    # The executed action is the teacher's with probability beta = 1 - i / teacher_iterations
+    # at iteration i (then the student's alone, DAgger's mixture).
+    teacher_iterations: int
+    learning_rate: float  # Adam, fixed
+    num_epochs: int
+    num_minibatches: int
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     env: EnvConfig
     reward: RewardConfig
@@ -198,6 +213,7 @@ class Config:
     ppo: PPOConfig
     train: TrainConfig
     task: TaskConfig
+    distill: DistillConfig
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -221,6 +237,7 @@ POSITIVE = (
     "ppo.num_epochs", "ppo.num_minibatches", "ppo.kl_target", "train.num_updates",
     "train.rollout_steps", "train.updates_per_call", "train.checkpoint_every",
     "train.keep_checkpoints", "randomization.push_duration", "task.tracking_sigma_sq",
+    "distill.iterations", "distill.learning_rate", "distill.num_epochs", "distill.num_minibatches",
 )
 UNIT_INTERVAL = (
     "randomization.push_force_prob", "randomization.push_torque_prob", "ppo.gamma",
@@ -357,6 +374,11 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key 'task.resample_every' must be >= 0 (0: never), got {cfg.task.resample_every}")
     if not min(cfg.task.tracking_floor) > 0.0:
         raise ConfigError(f"config key 'task.tracking_floor' must be [m/s, rad/s], both > 0, got {list(cfg.task.tracking_floor)}")
+    if cfg.distill.teacher_iterations < 0:
+        raise ConfigError(f"config key 'distill.teacher_iterations' must be >= 0, got {cfg.distill.teacher_iterations}")
+    if batch % cfg.distill.num_minibatches:
+        raise ConfigError(f"config key 'distill.num_minibatches' ({cfg.distill.num_minibatches}) must divide "
+                          f"num_worlds * rollout_steps ({batch})")
     for axis in ("vx", "vy", "wz"):
         low, high = getattr(cfg.task.command_ranges, axis)
         if not low <= high:

@@ -120,6 +120,25 @@ def skill_index(command: jax.Array, gains: PursuitGains) -> jax.Array:
     return jnp.where(command[0] >= 0.5 * gains.v_max, 0, turn)
 
 
+def paper_command(command: jax.Array, gains: PursuitGains) -> jax.Array:
+    """(3,) a pursuit command snapped to the skill `skill_index` picks, as a paper command: walk
+    straight at the pursuit's V_x^ ((V_x^, 0, 0), a forward_speed command) or turn on the spot at
+    +-w_max ((0, 0, +-w_max), turn_ccw / turn_cw). For an omni policy that knows only the paper
+    commands (a distilled one: a1_brax.distill); zero stays zero."""
+    skill = skill_index(command, gains)
+    snapped = jnp.stack([
+        jnp.stack([command[0], 0.0, 0.0]),
+        jnp.array([0.0, 0.0, gains.w_max]),
+        jnp.array([0.0, 0.0, -gains.w_max]),
+    ])[skill]
+    return jnp.where(jnp.all(command == 0.0), 0.0, snapped)
+
+
+def snapped_actor(act, gains: PursuitGains):
+    """`act` fed with `paper_command` instead of the pursuit command."""
+    return lambda state, command: act(state, paper_command(command, gains))
+
+
 def omni_actor(env: A1Env, policy):
     """`act(state, command) -> (state, action)` for an omni policy: the command goes into the
     state (`info["command"]` and the observation) and the policy reads it."""
@@ -273,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="default: <checkpoint dir>/navigate")
     parser.add_argument("--video", type=Path, default=None, help="render the first trial to FILE (.mp4 or .gif)")
+    parser.add_argument("--paper-commands", action="store_true",
+                        help="send the omni policy the pursuit command snapped to a paper command "
+                             "(walk straight or turn on the spot at 1 rad/s), as --skills picks them")
     parser.add_argument("--engine", choices=("mjx",), default="mjx", help="physics engine (MJX only)")
     args = parser.parse_args(argv)
     from a1_brax.eval import load_for_eval
@@ -297,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
                     "observations); navigation needs an omni policy (52 observations ending in the command "
                     "(V_x^, V_y^, W_z^)): make train TASK=omni, or --skills policies")
             act = omni_actor(env, policy)
+            if args.paper_commands:
+                act = snapped_actor(act, gains)
             source = args.checkpoint
     except (ValueError, ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -309,7 +333,8 @@ def main(argv: list[str] | None = None) -> int:
                         keep_qpos=args.video is not None)
     summary = summarize(waypoints, trials, cfg.env.ctrl_dt)
     figure = plot_paths(waypoints, trials["path"], gains.reach_radius, out_dir / "navigate_paths.png")
-    result = {"checkpoint": str(source), "skills": args.skills is not None, "update": update, "device": str(jax.devices()[0]),
+    result = {"checkpoint": str(source), "skills": args.skills is not None,
+              "paper_commands": args.paper_commands, "update": update, "device": str(jax.devices()[0]),
               "engine": args.engine, "max_steps": args.max_steps, "ctrl_dt": cfg.env.ctrl_dt, "seed": args.seed,
               "gains": dataclasses.asdict(gains), **summary, "figure": str(figure)}
     if args.video is not None:

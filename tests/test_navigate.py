@@ -166,3 +166,24 @@ def test_cli_with_the_shipped_skills(tmp_path):
     assert result["skills"] is True and result["trials"] == 2
     # 0.5 m straight ahead at about 1 m/s: both trials reach it well within the 1.5 s.
     assert result["reach_rate"] == 1.0 and result["waypoints"][0]["time_s"]["mean"] < 1.4
+
+
+def test_paper_command_snaps_to_walk_straight_or_turn_on_the_spot():
+    snapped = lambda c: np.asarray(navigate.paper_command(jnp.asarray(c, jnp.float32), GAINS))
+    np.testing.assert_allclose(snapped([0.7, 0.0, 0.3]), [0.7, 0.0, 0.0])  # ahead: walk at V_x^
+    np.testing.assert_allclose(snapped([0.1, 0.0, 0.6]), [0.0, 0.0, 1.0])  # left: turn_ccw at w_max
+    np.testing.assert_allclose(snapped([0.0, 0.0, -0.2]), [0.0, 0.0, -1.0])  # right: turn_cw
+    np.testing.assert_allclose(snapped([0.0, 0.0, 0.0]), [0.0, 0.0, 0.0])  # all reached: stand
+
+
+def test_cli_paper_commands_feed_the_snapped_command(tiny_policies, tmp_path):
+    rc = navigate.main(["--checkpoint", str(tiny_policies["omni"]), "--waypoints", "0,1", "--trials", "2",
+                        "--max-steps", "5", "--out", str(tmp_path), "--paper-commands"])
+    assert rc == 0
+    assert json.loads((tmp_path / "navigate.json").read_text())["paper_commands"] is True
+
+
+def test_snapped_actor_hands_the_policy_the_paper_command():
+    act = navigate.snapped_actor(lambda state, command: (state, command), GAINS)
+    _, seen = act(None, jnp.asarray([0.2, 0.0, -0.9]))
+    np.testing.assert_allclose(seen, [0.0, 0.0, -1.0])
