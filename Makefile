@@ -9,7 +9,7 @@ SET ?=
 EPISODES ?= 100
 CHECKPOINT ?= $(or $(wildcard policies/$(TASK).msgpack),$(lastword $(sort $(wildcard runs/$(TASK)-*))))
 
-.PHONY: venv test demo train eval bench notebook clean
+.PHONY: venv test demo train distill eval bench notebook clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,9 @@ demo: $(VENV)/.installed
 
 train: $(VENV)/.installed
 	$(PY) -m a1_brax.train --task $(TASK) $(if $(PROFILE),--profile $(PROFILE)) $(foreach s,$(SET),--set $(s))
+
+distill: $(VENV)/.installed
+	$(PY) -m a1_brax.distill --profile $(or $(PROFILE),distill) $(foreach s,$(SET),--set $(s))
 
 eval: $(VENV)/.installed
 	@test -n "$(CHECKPOINT)" || (echo "no policy for $(TASK): train one (make train TASK=$(TASK)) or pass CHECKPOINT=..." && exit 2)

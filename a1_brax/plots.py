@@ -14,7 +14,8 @@ from a1_brax.logger import read_metrics
 
 def learning_curves(records: list[dict], out_png: Path, title: str = "") -> Path:
     """Writes a 2x3 figure: return, episode length, tracked velocity, fall rate, k_c and
-    learning rate, and the per-term rewards, all against env steps."""
+    learning rate (a distillation run: teacher share and imitation loss), and the per-term
+    rewards, all against env steps."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -35,10 +36,16 @@ def learning_curves(records: list[dict], out_png: Path, title: str = "") -> Path
         ax.plot(steps, y, lw=1)
         ax.set_title(label, fontsize=10)
     ax = axes.flat[4]
-    ax.plot(steps, col("curriculum/k_c"), label="k_c")
-    ax2 = ax.twinx()
-    ax2.semilogy(steps, col("ppo/learning_rate"), color="tab:red", lw=0.8, label="learning rate")
-    ax.set_title("curriculum k_c (left), learning rate (right)", fontsize=10)
+    if "distill/loss" in records[0]:  # a distillation run (a1_brax.distill)
+        ax.plot(steps, col("distill/teacher_probability"), label="beta")
+        ax2 = ax.twinx()
+        ax2.semilogy(steps, col("distill/loss"), color="tab:red", lw=0.8, label="imitation loss")
+        ax.set_title("teacher share beta (left), imitation loss (right)", fontsize=10)
+    else:
+        ax.plot(steps, col("curriculum/k_c"), label="k_c")
+        ax2 = ax.twinx()
+        ax2.semilogy(steps, col("ppo/learning_rate"), color="tab:red", lw=0.8, label="learning rate")
+        ax.set_title("curriculum k_c (left), learning rate (right)", fontsize=10)
     ax = axes.flat[5]
     for term in rewards.TERMS:
         ax.plot(steps, col(f"reward/{term}"), lw=0.8, label=term)

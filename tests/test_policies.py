@@ -7,21 +7,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from a1_brax import eval as evaluation, native
+from a1_brax import checkpoint, eval as evaluation, native
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 SHIPPED = sorted(POLICY_DIR.glob("*.msgpack"))
 STEPS = 150  # 1.5 s of control at 100 Hz
+OMNI_TASKS = ("forward", "turn_cw")  # an omni policy is checked on these paper commands
+CASES = [(p, None) for p in SHIPPED if p.stem != "omni"] + [
+    (p, task) for p in SHIPPED if p.stem == "omni" for task in OMNI_TASKS]
 
 
 def test_a_policy_is_shipped():
     assert SHIPPED, f"no policies under {POLICY_DIR}"
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
-def test_shipped_policy_walks(path):
-    cfg, env, policy, update = evaluation.load_for_eval(path, None, {"env.episode_length": STEPS})
-    assert cfg.task.name == path.stem, f"{path.name} holds a policy for task {cfg.task.name}"
+@pytest.mark.parametrize("path,task", CASES, ids=lambda c: getattr(c, "stem", c))
+def test_shipped_policy_walks(path, task):
+    cfg, env, policy, update = evaluation.load_for_eval(path, task, {"env.episode_length": STEPS})
+    saved_task = checkpoint.load_policy(path)[0].task.name
+    assert saved_task == path.stem, f"{path.name} holds a policy for task {saved_task}"
     assert update > 0
     episodes = native.rollout_episodes(env, policy, 4, seed=0)
     assert np.all(episodes["steps"] <= STEPS)
