@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
 import sys
 import time
 from pathlib import Path
@@ -40,10 +39,9 @@ from flax import struct
 
 from a1_brax import checkpoint, tasks
 from a1_brax import networks as nets
-from a1_brax.config import (
-    CONFIG_DIR, Config, ConfigError, TaskConfig, available_profiles, load_config, with_overrides)
+from a1_brax.config import CONFIG_DIR, Config, ConfigError, TaskConfig
 from a1_brax.env import A1Env, make_env
-from a1_brax.train import parse_overrides
+from a1_brax.train import add_run_arguments, config_and_run_dir
 
 BASE_OBS = 49  # the observation every task shares; the command's entries follow it
 # What teacher and student must agree on for one's actions to mean the same to the other.
@@ -305,22 +303,10 @@ def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bo
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Distil the paper-task specialists into one omni policy (DAgger).")
-    parser.add_argument("--profile", default=None, help=f"one of: {', '.join(available_profiles())}")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config value, e.g. --set distill.iterations=200")
-    parser.add_argument("--run-dir", type=Path, default=None, help="default: runs/omni-distill-<time>")
-    parser.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
-                        help="continue the distillation in RUN_DIR from its latest checkpoint")
+    add_run_arguments(parser, "distill.iterations=200")
     args = parser.parse_args(argv)
     try:
-        overrides = parse_overrides(args.overrides)
-        if args.resume is not None:
-            cfg = with_overrides(checkpoint.read_config(args.resume), overrides)
-            run_dir = args.resume
-        else:
-            cfg = load_config("omni", overrides, args.profile)
-            stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-            run_dir = args.run_dir or Path("runs") / f"omni-distill-{stamp}"
+        cfg, run_dir = config_and_run_dir(args, "omni", "omni-distill")
         print(f"run dir {run_dir} | {len(cfg.distill.teachers)} teachers | {cfg.env.num_worlds} worlds x "
               f"{cfg.train.rollout_steps} steps x {cfg.distill.iterations} iterations | {jax.devices()[0]}",
               flush=True)

@@ -548,24 +548,35 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
     return ts
 
 
+def add_run_arguments(parser: argparse.ArgumentParser, example: str) -> None:
+    """--profile, --set, --run-dir, --resume: the options of a run (`train`, `distill`)."""
+    parser.add_argument("--profile", default=None, help=f"one of: {', '.join(available_profiles())}")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help=f"override a config value, e.g. --set {example}")
+    parser.add_argument("--run-dir", type=Path, default=None, help="default: runs/<name>-<time>")
+    parser.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                        help="continue the run in RUN_DIR from its latest checkpoint")
+
+
+def config_and_run_dir(args: argparse.Namespace, task: str, name: str | None = None) -> tuple[Config, Path]:
+    """The config and directory of a run from `add_run_arguments`' options: a resumed run's saved
+    config with the --set overrides, else `load_config(task, --set, --profile)` in --run-dir or
+    runs/<name>-<time> (name: the task's). Raises ConfigError / CheckpointError."""
+    overrides = parse_overrides(args.overrides)
+    if args.resume is not None:
+        return with_overrides(checkpoint.read_config(args.resume), overrides), args.resume
+    cfg = load_config(task, overrides, args.profile)
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return cfg, args.run_dir or Path("runs") / f"{name or cfg.task.name}-{stamp}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Train the A1 on one of the paper's tasks with PPO.")
     parser.add_argument("--task", default="forward", help=f"one of: {', '.join(available_tasks())}")
-    parser.add_argument("--profile", default=None, help=f"one of: {', '.join(available_profiles())}")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config value, e.g. --set env.num_worlds=4096")
-    parser.add_argument("--run-dir", type=Path, default=None, help="default: runs/<task>-<time>")
-    parser.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
-                        help="continue the run in RUN_DIR from its latest checkpoint")
+    add_run_arguments(parser, "env.num_worlds=4096")
     args = parser.parse_args(argv)
     try:
-        if args.resume is not None:
-            cfg = with_overrides(checkpoint.read_config(args.resume), parse_overrides(args.overrides))
-            run_dir = args.resume
-        else:
-            cfg = load_config(args.task, parse_overrides(args.overrides), args.profile)
-            stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-            run_dir = args.run_dir or Path("runs") / f"{cfg.task.name}-{stamp}"
+        cfg, run_dir = config_and_run_dir(args, args.task)
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
