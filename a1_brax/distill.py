@@ -165,6 +165,9 @@ def teacher_probability(iteration: jax.Array, teacher_iterations: int) -> jax.Ar
 
 @dataclasses.dataclass(frozen=True)
 class Distiller:
+    """The student's env, networks and optimiser and the teachers; `init`, `update`, `run` are
+    pure (jit them), as `train.Trainer`'s are."""
+
     cfg: Config
     env: A1Env
     teachers: tuple[Teacher, ...]
