@@ -18,7 +18,7 @@ the whole `DistillState`, policy.msgpack, policies/<n>.msgpack), so `--resume`, 
 `navigate`, `export` and `train.init_policy` (PPO fine-tuning) all take it. The student's log-std
 is the teachers' mean log-std, not trained. One device.
 
-    python -m a1_brax.distill --profile cpu-walk --run-dir runs/omni-distill
+    python -m a1_brax.distill --profile distill --run-dir runs/omni-distill
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +40,7 @@ from a1_brax import checkpoint, tasks
 from a1_brax import networks as nets
 from a1_brax.config import CONFIG_DIR, Config, ConfigError, TaskConfig
 from a1_brax.env import A1Env, make_env
-from a1_brax.train import add_run_arguments, config_and_run_dir
+from a1_brax.train import add_run_arguments, check_new_run, config_and_run_dir, run_in_chunks
 
 BASE_OBS = 49  # the observation every task shares; the command's entries follow it
 # What teacher and student must agree on for one's actions to mean the same to the other.
@@ -53,7 +52,6 @@ COMMAND_TOLERANCE = 1e-5  # |command - the teacher's command| below which the te
 class Teacher:
     """One specialist: its task (which commands it serves), network and normaliser."""
 
-    path: str
     task: TaskConfig
     networks: nets.Networks
     params: dict  # {"actor", "log_std"}
@@ -85,9 +83,10 @@ def load_teachers(cfg: Config) -> tuple[Teacher, ...]:
     """The `distill.teachers` policies, checked against the student's config."""
     teachers = []
     for path in cfg.distill.teachers:
-        if not _resolve(path).is_file():
+        found = _resolve(path)
+        if not found.is_file():
             raise checkpoint.CheckpointError(f"distill.teachers: no policy file at {path}")
-        t_cfg, params, normalizer, _ = checkpoint.load_policy(_resolve(path))
+        t_cfg, params, normalizer, _ = checkpoint.load_policy(found)
         if t_cfg.task.kind == "omni":
             raise ConfigError(f"distill.teachers: {path} is an omni policy; teachers are paper-task specialists")
         for key in INTERFACE_KEYS:
@@ -99,7 +98,7 @@ def load_teachers(cfg: Config) -> tuple[Teacher, ...]:
         if np.shape(normalizer.mean) != (obs_size,):
             raise ConfigError(f"distill.teachers: {path} takes {np.shape(normalizer.mean)[0]} observations, "
                               f"its task {t_cfg.task.name} gives {obs_size}")
-        teachers.append(Teacher(path=path, task=t_cfg.task, networks=nets.make_networks(12, t_cfg.ppo),
+        teachers.append(Teacher(task=t_cfg.task, networks=nets.make_networks(12, t_cfg.ppo),
                                 params=jax.tree.map(jnp.asarray, params),
                                 normalizer=jax.tree.map(jnp.asarray, normalizer)))
     return tuple(teachers)
@@ -265,11 +264,7 @@ def make_distiller(cfg: Config) -> Distiller:
 
 def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool = False) -> DistillState:
     """Distils into `run_dir` (a training run's layout), resuming from its latest checkpoint."""
-    from a1_brax.logger import MetricsLogger
-
-    if not resume and (Path(run_dir) / checkpoint.CONFIG_FILE).exists():
-        raise checkpoint.CheckpointError(
-            f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
+    check_new_run(run_dir, resume)
     distiller = make_distiller(cfg)
     manager = checkpoint.CheckpointManager(run_dir, keep=cfg.train.keep_checkpoints)
     ds = jax.jit(distiller.init)(jax.random.PRNGKey(cfg.train.seed))
@@ -279,29 +274,14 @@ def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bo
             print(f"resumed {run_dir} at iteration {int(ds.update)}", flush=True)
     else:
         checkpoint.write_config(run_dir, cfg)
-    total, chunk = cfg.distill.iterations, cfg.train.updates_per_call
+    total = cfg.distill.iterations
+    progress = None if quiet else (lambda update, elapsed, rate, m: (
+        f"[{update:5d}/{total}] {elapsed:7.1f} s | loss {m['distill/loss']:.4f}"
+        f" | beta {m['distill/teacher_probability']:.2f} | len {m['episode/length']:6.1f}"
+        f" | fall {m['episode/fall_rate']:.2f} | err vx {m['velocity/error_vx']:.2f}"
+        f" wz {m['velocity/error_wz']:.2f}"))
     run_chunk = jax.jit(distiller.run, static_argnums=1, donate_argnums=0)
-    logger = MetricsLogger(run_dir)
-    steps_per_iteration = cfg.env.num_worlds * cfg.train.rollout_steps
-    start = time.time()
-    while int(ds.update) < total:
-        n = min(chunk, total - int(ds.update))
-        t0 = time.time()
-        ds, metrics = run_chunk(ds, n)
-        metrics = jax.device_get(metrics)
-        dt = time.time() - t0
-        logger.log_chunk(int(ds.update) - n, metrics, wall_time=time.time() - start,
-                         steps_per_update=steps_per_iteration, chunk_seconds=dt)
-        last = {k: float(v[-1]) for k, v in metrics.items()}
-        if not quiet:
-            print(f"[{int(ds.update):5d}/{total}] {time.time() - start:7.1f} s | loss {last['distill/loss']:.4f}"
-                  f" | beta {last['distill/teacher_probability']:.2f} | len {last['episode/length']:6.1f}"
-                  f" | fall {last['episode/fall_rate']:.2f} | err vx {last['velocity/error_vx']:.2f}"
-                  f" wz {last['velocity/error_wz']:.2f}", flush=True)
-        if int(ds.update) % cfg.train.checkpoint_every == 0 or int(ds.update) == total:
-            manager.save(ds, cfg)
-    logger.close()
-    return ds
+    return run_in_chunks(cfg, run_dir, run_chunk, ds, total, manager, progress)
 
 
 def main(argv: list[str] | None = None) -> int:

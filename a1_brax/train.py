@@ -487,17 +487,51 @@ def parse_overrides(pairs: list[str]) -> dict[str, str]:
     return overrides
 
 
+def check_new_run(run_dir: Path, resume: bool) -> None:
+    """CheckpointError if a new run (not `resume`) would start in a directory that holds one."""
+    if not resume and (Path(run_dir) / checkpoint.CONFIG_FILE).exists():
+        raise checkpoint.CheckpointError(
+            f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
+
+
+def run_in_chunks(cfg: Config, run_dir: Path, run_chunk, state, total: int, manager, progress,
+                  log: bool = True):
+    """`state` advanced to `total` updates by `run_chunk(state, n)` (jitted, n static; `state.update`
+    counts) in chunks of `train.updates_per_call`: each chunk's metrics to metrics.jsonl (if `log`),
+    `progress(update, elapsed_s, env_steps_per_s, last_metrics) -> str` printed (unless None), and
+    a checkpoint every `train.checkpoint_every` updates and at `total`. `train` and `distill` share it."""
+    from a1_brax.logger import MetricsLogger
+
+    logger = MetricsLogger(run_dir) if log else None
+    steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps
+    start = time.time()
+    while int(state.update) < total:
+        n = min(cfg.train.updates_per_call, total - int(state.update))
+        t0 = time.time()
+        state, metrics = run_chunk(state, n)
+        metrics = jax.device_get(metrics)
+        dt = time.time() - t0
+        update = int(state.update)
+        if logger is not None:
+            logger.log_chunk(update - n, metrics, wall_time=time.time() - start,
+                             steps_per_update=steps_per_update, chunk_seconds=dt)
+        if progress is not None:
+            last = {k: float(v[-1]) for k, v in metrics.items()}
+            print(progress(update, time.time() - start, n * steps_per_update / dt, last), flush=True)
+        if update % cfg.train.checkpoint_every == 0 or update == total:
+            manager.save(state, cfg)
+    if logger is not None:
+        logger.close()
+    return state
+
+
 def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool = False) -> TrainingState:
     """Trains `cfg` in `run_dir`, resuming from its latest checkpoint if `resume`.
 
     With several processes (jax.distributed) every process runs this; only process 0 writes
     the config and the metrics and prints, while all take part in the (collective) checkpoints.
     """
-    from a1_brax.logger import MetricsLogger
-
-    if not resume and (Path(run_dir) / checkpoint.CONFIG_FILE).exists():
-        raise checkpoint.CheckpointError(
-            f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
+    check_new_run(run_dir, resume)
     if not resume and cfg.train.init_policy and not Path(cfg.train.init_policy).is_file():
         raise checkpoint.CheckpointError(f"train.init_policy: no policy file at {cfg.train.init_policy}")
     trainer = make_train(cfg)
@@ -521,30 +555,11 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
         if main_process:
             checkpoint.write_config(run_dir, cfg)
     total = cfg.train.num_updates
-    chunk = cfg.train.updates_per_call
-    run_chunk = jax.jit(trainer.run, static_argnums=1, donate_argnums=0)
-    logger = MetricsLogger(run_dir) if main_process else None
-    steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps
-    start = time.time()
     done_at_start = int(ts.update)
-    while int(ts.update) < total:
-        n = min(chunk, total - int(ts.update))
-        t0 = time.time()
-        ts, metrics = run_chunk(ts, n)
-        metrics = jax.device_get(metrics)
-        dt = time.time() - t0
-        update = int(ts.update)
-        if logger is not None:
-            logger.log_chunk(update - n, metrics, wall_time=time.time() - start,
-                             steps_per_update=steps_per_update, chunk_seconds=dt)
-        last = {k: float(v[-1]) for k, v in metrics.items()}
-        if not quiet:
-            print(_progress_line(update, total, time.time() - start, update - done_at_start,
-                                 n * steps_per_update / dt, last), flush=True)
-        if update % cfg.train.checkpoint_every == 0 or update == total:
-            manager.save(ts, cfg)
-    if logger is not None:
-        logger.close()
+    progress = None if quiet else (lambda update, elapsed, rate, last: _progress_line(
+        update, total, elapsed, update - done_at_start, rate, last))
+    ts = run_in_chunks(cfg, run_dir, jax.jit(trainer.run, static_argnums=1, donate_argnums=0), ts,
+                       total, manager, progress, log=main_process)
     return ts
 
 

@@ -2,7 +2,7 @@
 # many worlds, then score it on the five paper tasks in MJX (100 episodes each, seed 0, k_c = 1;
 # the specialists' rows of the same episodes are in docs/RESULTS.md, SPECIALISTS=1 reruns them).
 # Usage there: DISTILL_ARGS="--set distill.iterations=300" bash experiments/device/distill_omni.sh
-# Brings back $OUT/omni-distill-gpu.tar.gz (config, metrics, snapshots, logs, the comparison).
+# Brings back $OUT/omni-distill-gpu.tar.gz (config, metrics, final policy, logs, the comparison).
 source experiments/device/setup.sh || exit 1
 run=runs/device/omni-distill-gpu
 rm -rf "$run" && mkdir -p runs/device
@@ -13,4 +13,4 @@ mv /tmp/distill.log "$run/distill.log"; tail -n 3 "$run/distill.log"
 skip=--skip-specialists; [ "${SPECIALISTS:-0}" = 1 ] && skip=
 timeout "${EVAL_SECONDS:-300}" python3 experiments/omni_vs_specialists.py --omni "$run" --engine mjx \
   --episodes "${EPISODES:-100}" $skip --out "$run/vs-specialists" 2>&1 | grep -v "warp" | tee "$run/vs-specialists.log"
-tar czf "$OUT/omni-distill-gpu.tar.gz" --exclude=checkpoints --exclude=tb -C runs/device omni-distill-gpu
+tar czf "$OUT/omni-distill-gpu.tar.gz" --exclude=checkpoints --exclude=tb --exclude=policies -C runs/device omni-distill-gpu  # 512x512 snapshots would pass 16 MiB
