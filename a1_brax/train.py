@@ -258,11 +258,10 @@ class Trainer:
                 noise = jax.lax.dynamic_slice_in_dim(noise, offset, local_worlds, axis=0)
             action = mean + jnp.exp(log_std) * noise
             log_prob = nets.gaussian_log_prob(action, mean, log_std)
-            val = nets.value(self.networks, ts.normalizer, ts.params, obs)
             next_state = step_fn(env_state, action)
             transition = Rollout(
                 obs=obs, action=action, log_prob=log_prob, mean=mean,
-                reward=next_state.reward, value=val, done=next_state.done,
+                reward=next_state.reward, value=None, done=next_state.done,
                 truncation=next_state.info["truncation"], final_obs=next_state.info["final_obs"],
             )
             metrics = jax.tree.map(jnp.sum, next_state.metrics)
@@ -270,6 +269,9 @@ class Trainer:
 
         keys = jax.random.split(rng, self.cfg.train.rollout_steps)
         env_state, (rollout, metrics) = jax.lax.scan(one_step, ts.env_state, keys)
+        # The critic does not act: its values of all T x N observations in one batched call
+        # after the scan (the same numbers as one call a step, fewer and larger matmuls).
+        rollout = rollout.replace(value=nets.value(self.networks, ts.normalizer, ts.params, rollout.obs))
         return env_state, rollout, self._psum(jax.tree.map(jnp.sum, metrics))
 
     def _advantages(self, ts: TrainingState, env_state: State, rollout: Rollout):
