@@ -2,7 +2,7 @@
      config in a1_brax/robot.py; the values here are the defaults for native MuJoCo viewing. -->
 <mujoco model="a1 scene">
   <include file="a1.xml"/>
-  <option timestep="0.005" iterations="4" ls_iterations="8">
+  <option timestep="0.005" iterations="4" ls_iterations="4">
     <flag eulerdamp="disable"/>
   </option>
   <statistic center="0 0 0.2" extent="1.0"/>
