@@ -1,9 +1,9 @@
-# GPU session, issue 5: one call that measures this commit against the one before it (its
-# a1_brax/train.py, the critic called once a step) on the same machine, then the paper-sized
+# GPU session, issue 5: one call that measures this commit against the one before it (1f95042's
+# a1_brax/train.py: the critic called once a step) on the same machine, then the paper-sized
 # (100-world) runs side by side. Each step has its own timeout and the tarball is rewritten after
 # each, so a call cut short keeps what it measured.
 #   1. bench.py --worlds 4096 --sections raw ours (this commit: values in one batched call);
-#   2. the same `ours` with HEAD~1's train.py (values once a step);
+#   2. the same `ours` with 1f95042's train.py (values once a step);
 #   3. bench.py --worlds 100 --rollout-steps 128 --sections ours (the paper's configuration);
 #   4. CONCURRENT (5) bench_env processes at 100 worlds started together;
 #   5. with BRAX=1, bench.py --worlds 4096 --sections brax.
@@ -22,7 +22,7 @@ step() {  # name seconds command...
   pack
 }
 step ours-4096-batched 200 python3 experiments/bench.py --worlds 4096 --sections raw ours --no-split
-git show HEAD~1:a1_brax/train.py > a1_brax/train.py
+git show 1f95042:a1_brax/train.py > a1_brax/train.py
 step ours-4096-per-step 120 python3 experiments/bench.py --worlds 4096 --sections ours --no-split
 git checkout -- a1_brax/train.py
 step ours-100-paper 120 python3 experiments/bench.py --worlds 100 --rollout-steps 128 --updates 5 \
