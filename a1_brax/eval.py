@@ -160,6 +160,8 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
         "return": mean_std(episodes["return"]),
         "steps": mean_std(steps),
         "falls": int(episodes["fell"].sum()),
+        # Ended early without a fall: the torso left the arena (env.arena_half_size), a truncation.
+        "arena_exits": int(np.sum((episodes["fell"] == 0) & (steps < cfg.env.episode_length))),
         "command_obs": cfg.task.command_obs,
         "desired_velocity": float(cfg.task.desired_speed) if cfg.task.kind in ("linear", "turn") else None,
         "tracked_velocity": mean_std(episodes["mean_tracked_velocity"]),
@@ -171,21 +173,22 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
 
 
 def markdown_rows(rows: list[dict], compare_paper: bool) -> str:
-    lines = ["| task | engine | episodes | discounted return | return | steps | falls | tracked velocity "
-             "| abs. error V_x / V_y / W_z |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| task | engine | episodes | discounted return | return | steps | falls | arena exits "
+             "| tracked velocity | abs. error V_x / V_y / W_z |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda d, p=0: f"{d['mean']:.{p}f} ± {d['std']:.{p}f}"
     for r in rows:
         errors = " / ".join(f"{r['tracking_error'][axis]['mean']:.2f}" for axis in tasks.COMMAND_AXES)
         task = f"{r['task']} (3-vector command)" if r["command_obs"] == "vector" else r["task"]  # omni_on_task
         lines.append(f"| {task} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
-                     f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {fmt(r['tracked_velocity'], 2)} "
+                     f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {r.get('arena_exits', '-')} "
+                     f"| {fmt(r['tracked_velocity'], 2)} "
                      f"| {errors} |")
     for task in dict.fromkeys(r["task"] for r in rows):
         paper = PAPER_TABLE3.get(task)
         if compare_paper and paper:
             lines.append(f"| {task} | paper (Raisim) | 100 | {paper['return'][0]} ± {paper['return'][1]} | "
-                         f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - | - |")
+                         f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - | - | - |")
     return "\n".join(lines) + "\n"
 
 

@@ -46,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(f"update {update:5d}: steps {row['steps']['mean']:7.1f} ± {row['steps']['std']:6.1f} | "
               f"disc. return {row['discounted_return']['mean']:7.1f} | falls {row['falls']:3d} | "
+              f"arena exits {row['arena_exits']:3d} | "
               f"tracked {row['tracked_velocity']['mean']:+.2f}", flush=True)
     best = max(rows, key=lambda r: (r["steps"]["mean"], r["discounted_return"]["mean"]))
     out = args.out or args.run_dir / "snapshots.json"

@@ -19,6 +19,11 @@ from typing import Any, Callable
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: headless rendering
+# The tests' programs are tiny and compiled once each, so compiling is most of the suite's time:
+# LLVM's optimisations off (XLA's backend level 0) compile the CPU programs about 18 % faster
+# (docs/DESIGN.md, "Tests"). Subprocesses (the parallel worker, the notebook) inherit it.
+if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

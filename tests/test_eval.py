@@ -48,8 +48,14 @@ def test_table3_row_is_consistent_with_the_episodes(tiny_forward):
     assert terms_total == pytest.approx(np.sum(eps["return"]), rel=1e-4, abs=1e-3)
     one = evaluation.summarize(cfg, {k: v[:1] for k, v in eps.items()}, "mjx")
     assert one["return"]["std"] == 0.0 and one["steps"]["std"] == 0.0
+    assert row["arena_exits"] == 0  # every short episode here is a fall
+    # An episode cut short without a fall left the arena; one that ran to the limit did not.
+    walled = {**eps, "fell": np.zeros_like(eps["fell"]), "steps": np.full_like(eps["steps"], cfg.env.episode_length)}
+    walled["steps"][:2] = 10
+    assert evaluation.summarize(cfg, walled, "mjx")["arena_exits"] == 2
     md = evaluation.markdown_rows([row], compare_paper=True)
     assert "paper (Raisim)" in md and "529 ± 124" in md
+    assert all(line.count("|") == md.splitlines()[0].count("|") for line in md.splitlines())
 
 
 def test_cli_writes_json_markdown_and_video(tiny_forward, tmp_path):

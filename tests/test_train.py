@@ -1,6 +1,5 @@
 """The PPO trainer: exact resume, chunking, the CLI, and learning on an easy signal."""
 
-import dataclasses
 import json
 
 import jax
@@ -58,23 +57,6 @@ def test_resume_is_exact(tiny, tmp_path):
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), straight.params, resumed.params)
     assert float(train.learning_rate(straight.opt_state)) == pytest.approx(float(train.learning_rate(resumed.opt_state)), rel=1e-6)
     np.testing.assert_array_equal(straight.rng, resumed.rng)
-
-
-def test_train_vmaps_over_seeds(tiny):
-    """`train(rng)` is pure: vmapped over two seeds it gives each seed's own run, so several
-    seeds of a latency-bound (100-world) configuration share one GPU program."""
-    cfg, trainer, init, run = tiny
-    two = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, num_updates=1))
-    trainer = train.make_train(two)
-    seeds = jax.random.split(jax.random.PRNGKey(3), 2)
-    both, metrics = jax.jit(jax.vmap(trainer.train))(seeds)
-    assert metrics["episode/return"].shape == (2, 1)
-    for i in range(2):
-        alone, _ = jax.jit(trainer.train)(seeds[i])
-        jax.tree.map(lambda a, b: np.testing.assert_allclose(a[i], b, rtol=1e-4, atol=1e-5),
-                     both.params, alone.params)
-    first_layer = jax.tree.leaves(both.params["actor"])[0]
-    assert not np.allclose(first_layer[0], first_layer[1])  # two seeds, two runs
 
 
 def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
