@@ -30,8 +30,8 @@ step ours-100-paper 120 python3 experiments/bench.py --worlds 100 --rollout-step
 n=${CONCURRENT:-5}
 echo "== [$SECONDS s] $n concurrent bench_env processes, 100 worlds, 3000 steps"
 mkdir -p "$dir/concurrent"
-for i in $(seq 1 "$n"); do
-  timeout 150 python3 experiments/bench_env.py --worlds 100 --steps 3000 \
+for i in $(seq 1 "$n"); do  # each its share of the GPU's memory (XLA preallocates 75 % by default)
+  XLA_PYTHON_CLIENT_MEM_FRACTION=0.15 timeout 150 python3 experiments/bench_env.py --worlds 100 --steps 3000 \
     --out "$dir/concurrent/env-$i.json" > "$dir/concurrent/env-$i.log" 2>&1 &
 done
 wait

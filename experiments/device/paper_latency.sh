@@ -7,7 +7,9 @@
 # Then CONCURRENT copies of bench_env at 100 worlds, started together (one GPU, one process each):
 # the aggregate rate of several paper-sized runs side by side.
 # Usage there: bash experiments/device/paper_latency.sh
-# Brings back $OUT/paper-latency.tar.gz (every JSON and log) and prints a summary table last.
+# Brings back $OUT/paper-latency.tar.gz (every JSON and log, re-packed after each variant) and
+# prints a summary table last. On an H100 each variant takes 60-80 s (raw) plus 60 s (ours): the
+# whole list does not fit one 10-minute call (session 5 ran out during the fifth variant).
 source experiments/device/setup.sh || exit 1
 dir=runs/device/paper-latency
 rm -rf "$dir" && mkdir -p "$dir"
@@ -34,12 +36,13 @@ for v in "${variants[@]}"; do
       --sections ours --no-split "${set_args[@]}" --max-seconds 140 --out-dir "$dir/ours-$name" \
       2>&1 | grep -v warp | tail -n 3 | tee "$dir/ours-$name.log"
   fi
+  tar czf "$OUT/paper-latency.tar.gz" -C runs/device paper-latency
 done
 export XLA_FLAGS="$(echo $base_flags)"
 n=${CONCURRENT:-5}
 echo "== $n concurrent bench_env processes, it4ls4, 100 worlds, 3000 steps"
-for i in $(seq 1 "$n"); do
-  timeout 150 python3 experiments/bench_env.py --worlds 100 --steps 3000 \
+for i in $(seq 1 "$n"); do  # each its share of the GPU's memory (XLA preallocates 75 % by default)
+  XLA_PYTHON_CLIENT_MEM_FRACTION=0.15 timeout 150 python3 experiments/bench_env.py --worlds 100 --steps 3000 \
     --set env.solver_iterations=4 --set env.ls_iterations=4 --out "$dir/concurrent-$i.json" \
     > "$dir/concurrent-$i.log" 2>&1 &
 done
