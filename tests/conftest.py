@@ -20,10 +20,12 @@ from typing import Any, Callable
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco: headless rendering
 # The tests' programs are tiny and compiled once each, so compiling is most of the suite's time:
-# LLVM's optimisations off (XLA's backend level 0) compile the CPU programs about 18 % faster
-# (docs/DESIGN.md, "Tests"). Subprocesses (the parallel worker, the notebook) inherit it.
+# LLVM's optimisations off (XLA's backend level 0) and XLA's older CPU fusion emitters compile
+# the first trainer test in 40 s instead of 61 (docs/DESIGN.md, "Tests"). Subprocesses (the
+# parallel worker, the notebook) inherit the flags.
+_TEST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _TEST_XLA_FLAGS).strip()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
