@@ -4,8 +4,7 @@
 #   raw:  experiments/bench_env.py at 100 and 500 worlds (ms per control step, 200 steps);
 #   ours: experiments/bench.py --sections ours at 100 worlds, 128-step rollouts (s per update of
 #         the paper's configuration), for the variants marked "+ours".
-# Then CONCURRENT copies of bench_env at 100 worlds, started together (one GPU, one process each):
-# the aggregate rate of several paper-sized runs side by side.
+# (Several paper-sized runs side by side: bench_changes.sh, step 4.)
 # Usage there: bash experiments/device/paper_latency.sh
 # Brings back $OUT/paper-latency.tar.gz (every JSON and log, re-packed after each variant) and
 # prints a summary table last. On an H100 each variant takes 60-80 s (raw) plus 60 s (ours): the
@@ -38,15 +37,6 @@ for v in "${variants[@]}"; do
   fi
   tar czf "$OUT/paper-latency.tar.gz" -C runs/device paper-latency
 done
-export XLA_FLAGS="$(echo $base_flags)"
-n=${CONCURRENT:-5}
-echo "== $n concurrent bench_env processes, it4ls4, 100 worlds, 3000 steps"
-for i in $(seq 1 "$n"); do  # each its share of the GPU's memory (XLA preallocates 75 % by default)
-  XLA_PYTHON_CLIENT_MEM_FRACTION=0.15 timeout 150 python3 experiments/bench_env.py --worlds 100 --steps 3000 \
-    --set env.solver_iterations=4 --set env.ls_iterations=4 --out "$dir/concurrent-$i.json" \
-    > "$dir/concurrent-$i.log" 2>&1 &
-done
-wait
 tar czf "$OUT/paper-latency.tar.gz" -C runs/device paper-latency
 python3 - "$dir" <<'EOF'
 import json, pathlib, sys
@@ -61,7 +51,4 @@ for raw in sorted(d.glob("raw-*.json")):
         sec = json.loads(ours.read_text())["rows"][0].get("ours", {})
         s = sec.get("s_per_update", sec.get("error", "-"))
     print(f"{name:<16} {rows.get(100, '-'):>13} {rows.get(500, '-'):>13} {str(s):>17}")
-for c in sorted(d.glob("concurrent-*.json")):
-    r = json.loads(c.read_text())["rows"][0]
-    print(f"{c.stem:<16} {r['ms_per_control_step']:>13} (run {r['run_s']} s)")
 EOF
