@@ -5,6 +5,7 @@ them over worlds. `State.pipeline_state` is the world's `mjx.Data`; everything t
 world lives in `state.info`:
 
   rng            PRNG key
+  task           () int32, the world's task: its index in the env's `tasks` (0 for one task)
   k_c            () curriculum factor, set by the trainer (evaluation: 1)
   step           () control steps into the episode
   command        () desired speed V^ (m/s) or W^ (rad/s) of the episode; omni: (3,) the command
@@ -28,6 +29,11 @@ absolute tracking error of each axis of the command (`tasks.tracking_errors`), f
 
 The step resets a world whose episode ended, inside the jitted step: `state.done` marks the
 transition that ended an episode, and `state.obs` is already the new episode's first observation.
+
+One env can hold a set of tasks (`A1Env(cfg, task_set)`, used by batch.py to train several
+tasks in one program): the physics is shared, and what depends on the task (command, reward,
+tracked velocity) is computed for every task of the set and each world takes its own
+(`info["task"]`). The tasks of a set must observe alike (`check_task_set`).
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ from brax.envs.base import Env, State
 from mujoco import mjx
 
 from a1_brax import randomization, rewards, tasks
-from a1_brax.config import Config
+from a1_brax.config import Config, ConfigError, TaskConfig
 from a1_brax.robot import Measurements, Robot, load_robot, measure, roll_pitch
 
 OBS_GROUPS = (  # name, size
@@ -55,18 +61,21 @@ OBS_GROUPS = (  # name, size
 
 
 class A1Env(Env):
-    """The paper's environment for one task (section 4), on MuJoCo MJX."""
+    """The paper's environment for one task (section 4), on MuJoCo MJX; or for a set of tasks
+    (`task_set`, default `(cfg.task,)`), a world's task being `tasks[info["task"]]`."""
 
-    def __init__(self, cfg: Config):
+    def __init__(self, cfg: Config, task_set: tuple[TaskConfig, ...] | None = None):
         self.cfg = cfg
+        self.tasks = tuple(task_set) if task_set else (cfg.task,)
         self.robot: Robot = load_robot(cfg.env)
         self._init_data = self._settled_data()
-        self._obs_mean, self._obs_std, self._obs_noise = self._obs_constants()
+        self._obs_mean, self._obs_std, self._obs_noise = self._obs_constants(self.tasks[0])
+        check_task_set(self.tasks, [self._obs_constants(t) for t in self.tasks])
 
     # --- brax Env interface -------------------------------------------------------------------
     @property
     def observation_size(self) -> int:
-        return 49 + tasks.command_obs_size(self.cfg.task)
+        return 49 + tasks.command_obs_size(self.tasks[0])
 
     @property
     def action_size(self) -> int:
@@ -80,10 +89,10 @@ class A1Env(Env):
         """(obs,) constant mean and std; the policy normalises with them (networks.py)."""
         return self._obs_mean, self._obs_std
 
-    def reset(self, rng: jax.Array) -> State:
-        """A new episode in the settled standing pose, with fresh randomisation draws; k_c = 1
-        (set another with `with_curriculum`)."""
-        return self._reset(rng, jnp.ones(()))
+    def reset(self, rng: jax.Array, task=0) -> State:
+        """A new episode of task `tasks[task]` in the settled standing pose, with fresh
+        randomisation draws; k_c = 1 (set another with `with_curriculum`)."""
+        return self._reset(rng, jnp.ones(()), jnp.asarray(task, jnp.int32))
 
     @staticmethod
     def with_curriculum(state: State, k_c) -> State:
@@ -96,10 +105,11 @@ class A1Env(Env):
         world, (3,) for omni), in `info` and in the observation (the command's entries carry no
         noise), so that the next action already sees it."""
         command = jnp.broadcast_to(jnp.asarray(command, jnp.float32), state.info["command"].shape)
-        size = tasks.command_obs_size(self.cfg.task)
+        size = tasks.command_obs_size(self.tasks[0])
         obs = state.obs
         if size:
-            obs = obs.at[..., -size:].set(tasks.command_observation(self.cfg.task, command))
+            seen = self._per_task(tasks.command_observation, state.info["task"], command)
+            obs = obs.at[..., -size:].set(seen)
         return state.replace(obs=obs, info={**state.info, "command": command})
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -143,14 +153,15 @@ class A1Env(Env):
             "episode_return": episode_return,
             "command": t["command"],
         }
-        fresh = self._reset(reset_rng, k_c)
+        fresh = self._reset(reset_rng, k_c, info["task"])
         new_info = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh.info, stepped_info)
         new_info["truncation"] = truncated.astype(jnp.float32)
         new_info["final_obs"] = obs
         new_data = data.where(done, fresh.pipeline_state)  # fresh where done
 
         metrics = {f"reward/{k}": v for k, v in terms.items()}
-        errors = tasks.tracking_errors(cfg.task, m.lin_vel, m.ang_vel, info["command"])
+        task = info["task"]
+        errors = self._per_task(tasks.tracking_errors, task, m.lin_vel, m.ang_vel, info["command"])
         metrics.update({f"velocity/error_{axis}": e for axis, e in zip(tasks.COMMAND_AXES, errors)})
         metrics.update({
             "reward/total": reward,
@@ -158,7 +169,7 @@ class A1Env(Env):
             "episode/fell": terminated.astype(jnp.float32),
             "episode/return": jnp.where(done, episode_return, 0.0),
             "episode/length": jnp.where(done, step_count, 0).astype(jnp.float32),
-            "velocity/tracked": tasks.tracked_velocity(cfg.task, m.lin_vel, m.ang_vel),
+            "velocity/tracked": self._per_task(tasks.tracked_velocity, task, m.lin_vel, m.ang_vel),
             "velocity/forward": m.lin_vel[0],
             "velocity/yaw_rate": m.ang_vel[2],
             "torso/x": m.torso_xy[0],
@@ -184,12 +195,13 @@ class A1Env(Env):
         uses `info["command"]`; "command" is the next step's (redrawn after every
         `task.resample_every` steps), which the observation carries.
         """
-        cfg = self.cfg
+        cfg, task = self.cfg, info["task"]
         command = info["command"]
-        if cfg.task.resample_every > 0:  # (the split only then: the paper tasks' noise stays as it was)
+        every = self.tasks[0].resample_every  # (the same for a set: check_task_set)
+        if every > 0:  # (the split only then: the paper tasks' noise stays as it was)
             rng, k_cmd = jax.random.split(rng)
-            resample = (info["step"] + 1) % cfg.task.resample_every == 0
-            command = jnp.where(resample, tasks.sample_command(cfg.task, k_cmd), command)
+            resample = (info["step"] + 1) % every == 0
+            command = jnp.where(resample, self._per_task(tasks.sample_command, task, k_cmd), command)
         reward_inputs = rewards.RewardInputs(
             k_c=info["k_c"],
             command=info["command"],
@@ -208,9 +220,9 @@ class A1Env(Env):
             foot_force=m.foot_force,
             prev_foot_force=info["prev_foot_force"],
         )
-        terms = rewards.compute_rewards(reward_inputs, cfg.task, cfg.reward)
+        terms = self._per_task(lambda t, x: rewards.compute_rewards(x, t, cfg.reward), task, reward_inputs)
         reward = sum(terms.values())
-        obs = self._observation(m, target, prev_joint_pos, command, rng)
+        obs = self._observation(m, target, prev_joint_pos, command, task, rng)
         finite = finite_state & jnp.all(jnp.isfinite(obs)) & jnp.isfinite(reward)
         terminated = self._fell(m) | ~finite
         truncated = ~terminated & (
@@ -239,7 +251,24 @@ class A1Env(Env):
         data = data.replace(qpos=qpos, ctrl=robot.pd_torque(target, qpos, data.qvel))
         return jax.jit(mjx.forward)(robot.mjx_model, data)
 
-    def _obs_constants(self):
+    def _per_task(self, fn, task: jax.Array, *args):
+        """`fn(tasks[task], *args)`. With one task, just that; with a set, `fn` of every task,
+        each world (the leading axes of `task`, () in a step) taking its own: a few vector ops
+        a task (the physics is shared), where `lax.switch` under vmap would do the same."""
+        if len(self.tasks) == 1:
+            return fn(self.tasks[0], *args)
+        options = [fn(t, *args) for t in self.tasks]
+
+        def pick(*values):
+            out = values[0]
+            for i, value in enumerate(values[1:], 1):
+                mine = (task == i).reshape(task.shape + (1,) * (jnp.ndim(value) - task.ndim))
+                out = jnp.where(mine, value, out)
+            return out
+
+        return jax.tree.map(pick, *options)
+
+    def _obs_constants(self, task: TaskConfig):
         env = self.cfg.env
         robot = self.robot
         mean = {
@@ -257,9 +286,9 @@ class A1Env(Env):
             means.append(np.asarray(mean[name], np.float32).reshape(size))
             stds.append(np.full(size, getattr(env.obs_scale, name), np.float32))
             noises.append(np.full(size, getattr(env.obs_noise, name), np.float32))
-        size = tasks.command_obs_size(self.cfg.task)
+        size = tasks.command_obs_size(task)
         if size:  # the speed task's V^: centred on its range; the 3-vector: on zero
-            centre = 0.5 * sum(self.cfg.task.speed_range) if size == 1 else 0.0
+            centre = 0.5 * sum(task.speed_range) if size == 1 else 0.0
             means.append(np.full(size, centre, np.float32))
             stds.append(np.full(size, env.obs_scale.command, np.float32))
             noises.append(np.zeros(size, np.float32))
@@ -272,7 +301,7 @@ class A1Env(Env):
         target = robot.standing_pose + self.cfg.env.action_scale * action
         return jnp.clip(target, robot.joint_lower, robot.joint_upper)
 
-    def _observation(self, m: Measurements, target, prev_joint_pos, command, rng) -> jax.Array:
+    def _observation(self, m: Measurements, target, prev_joint_pos, command, task, rng) -> jax.Array:
         previous = target if self.cfg.env.previous_joints == "targets" else prev_joint_pos
         parts = [
             m.torso_height[None],  # 1
@@ -284,7 +313,7 @@ class A1Env(Env):
             m.ang_vel,  # 3
             m.foot_contact,  # 4
         ]
-        parts.append(tasks.command_observation(self.cfg.task, command))  # 0, 1 or 3
+        parts.append(self._per_task(tasks.command_observation, task, command))  # 0, 1 or 3
         raw = jnp.concatenate(parts)
         return raw + self._obs_noise * jax.random.normal(rng, raw.shape)
 
@@ -296,7 +325,7 @@ class A1Env(Env):
             | (m.trunk_contact > 0)
         )
 
-    def _reset(self, rng: jax.Array, k_c: jax.Array) -> State:
+    def _reset(self, rng: jax.Array, k_c: jax.Array, task: jax.Array) -> State:
         robot = self.robot
         k_noise, k_cmd, k_rand, k_obs, k_next = jax.random.split(rng, 5)
         noise = self.cfg.env.init_joint_noise
@@ -304,12 +333,13 @@ class A1Env(Env):
             k_noise, (12,), minval=-noise, maxval=noise)
         qpos = jnp.asarray(robot.settled_qpos).at[robot.qpos_adr].set(joint_pos)
         data = self._init_data.replace(qpos=qpos, qvel=jnp.zeros_like(self._init_data.qvel))
-        command = tasks.sample_command(self.cfg.task, k_cmd)
+        command = self._per_task(tasks.sample_command, task, k_cmd)
         m = measure(robot, data)
         target = jnp.asarray(robot.standing_pose, jnp.float32)
-        obs = self._observation(m, target, m.joint_pos, command, k_obs)
+        obs = self._observation(m, target, m.joint_pos, command, task, k_obs)
         info = {
             "rng": k_next,
+            "task": task,
             "k_c": jnp.asarray(k_c, jnp.float32),
             "step": jnp.zeros((), jnp.int32),
             "command": command,
@@ -330,6 +360,25 @@ class A1Env(Env):
         return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 
 
-def make_env(cfg: Config) -> A1Env:
-    """The environment of `cfg.task` (one world; vmap over `cfg.env.num_worlds`)."""
-    return A1Env(cfg)
+def check_task_set(task_set: tuple[TaskConfig, ...], obs_constants: list) -> None:
+    """ConfigError unless the tasks of one env observe alike: the same command shape, command
+    observation, observation normalisation and `resample_every`, so that one policy network
+    shape and one observation layout serve every world (e.g. the four 49-dim paper tasks)."""
+    first = task_set[0]
+    for task, constants in zip(task_set[1:], obs_constants[1:]):
+        same = ((task.kind == "omni") == (first.kind == "omni")
+                and tasks.command_obs_size(task) == tasks.command_obs_size(first)
+                and task.resample_every == first.resample_every
+                and all(np.array_equal(a, b) for a, b in zip(constants, obs_constants[0])))
+        if not same:
+            raise ConfigError(
+                f"tasks '{first.name}' and '{task.name}' cannot share one env: their commands or "
+                f"observations differ (task.kind, task.command_obs, task.speed_range or "
+                f"task.resample_every); batch only tasks that observe alike, e.g. forward, "
+                f"backward, turn_cw and turn_ccw")
+
+
+def make_env(cfg: Config, task_set: tuple[TaskConfig, ...] | None = None) -> A1Env:
+    """The environment of `cfg.task`, or of the tasks `task_set` (one world; vmap over
+    `cfg.env.num_worlds`)."""
+    return A1Env(cfg, task_set)

@@ -225,12 +225,13 @@ class Trainer:
         return run
 
     # --- setup -----------------------------------------------------------------------------
-    def init(self, rng: jax.Array) -> TrainingState:
+    def init(self, rng: jax.Array, task=0) -> TrainingState:
+        """A fresh run of seed key `rng`; its worlds play `env.tasks[task]` (batch.py)."""
         k_params, k_env, k_next = jax.random.split(rng, 3)
         params = nets.init_params(k_params, self.networks, self.env.observation_size, self.cfg.ppo)
         mean, std = self.env.obs_normalizer()
         env_keys = jax.random.split(k_env, self.cfg.env.num_worlds)
-        env_state = jax.vmap(self.env.reset)(env_keys)
+        env_state = jax.vmap(lambda key: self.env.reset(key, task))(env_keys)
         ts = TrainingState(
             params=params,
             opt_state=self.optimizer.init(params),
@@ -457,9 +458,10 @@ def warm_start(trainer: Trainer, ts: TrainingState, policy_path: Path) -> Traini
     return trainer.place(ts)
 
 
-def make_train(cfg: Config) -> Trainer:
+def make_train(cfg: Config, task_set=None) -> Trainer:
+    """The trainer of `cfg` (its env: `make_env(cfg, task_set)`)."""
     mesh = make_mesh(cfg)
-    env = make_env(cfg)
+    env = make_env(cfg, task_set)
     return Trainer(cfg=cfg, env=env, networks=nets.make_networks(env.action_size, cfg.ppo),
                    optimizer=make_optimizer(cfg.ppo), mesh=mesh)
 

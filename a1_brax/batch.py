@@ -1,0 +1,240 @@
+"""Several training runs in lockstep in one compiled program: tasks and seeds as lanes.
+
+At the paper's 100 worlds a GPU is latency-bound: one MJX control step costs about 2 ms whatever
+the batch, and a program of 500 worlds costs 1.08x one of 100 (docs/PERF.md). Separate
+processes time-slice the GPU instead. So L runs of the paper's configuration take about the time
+of one when they are the L lanes of one program: the trainer of their shared config, vmapped
+over the lanes' `TrainingState`s.
+
+Lane i is an ordinary run of its task and seed: its own parameters, optimiser, normaliser, rng
+and worlds; its worlds play its task (the env's task set, `A1Env(cfg, task_set)`), so it computes
+what the run of that task and seed alone computes (to float tolerance:
+experiments/batch_equivalence.py). It is also written as one: `<run_dir>/<lane>/` holds its
+config, metrics, checkpoints and policy, for eval, select_snapshot and `train --resume` alike;
+`<run_dir>/lanes.json` names the lanes, and `--resume <run_dir>` continues them together.
+
+The lanes must share everything but the task and the seed (ConfigError otherwise), and their
+tasks must observe alike (`env.check_task_set`): the four 49-dim paper tasks batch together,
+forward_speed with its own seeds. One device (the lanes are the batch).
+
+    python -m a1_brax.batch --tasks forward backward turn_cw turn_ccw --profile paper
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+from a1_brax import checkpoint
+from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
+from a1_brax.logger import MetricsLogger
+from a1_brax.train import (
+    TrainingState, Trainer, add_run_arguments, check_new_run, make_train, parse_overrides)
+
+LANES_FILE = "lanes.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class Lane:
+    name: str  # its directory under the batch's run dir
+    cfg: Config  # its task and train.seed; the rest shared by every lane
+
+
+def lane_configs(task_names: list[str], seeds: list[int], overrides: dict[str, str],
+                 profile: str | None) -> list[Lane]:
+    """One lane per (task, seed), named `<task>` (one seed) or `<task>-s<seed>`."""
+    if not task_names or not seeds:
+        raise ConfigError("a batch needs at least one task and one seed")
+    lanes = []
+    for task in task_names:
+        base = load_config(task, overrides, profile)
+        for seed in seeds:
+            cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, seed=seed))
+            lanes.append(Lane(task if len(seeds) == 1 else f"{task}-s{seed}", cfg))
+    check_lanes(lanes)
+    return lanes
+
+
+def check_lanes(lanes: list[Lane]) -> None:
+    """ConfigError unless the lanes have distinct names and differ only in task and seed."""
+    names = [lane.name for lane in lanes]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"lanes repeat a task and seed: {names}")
+    first = lanes[0].cfg
+    for lane in lanes[1:]:
+        cfg = lane.cfg
+        for section in (f.name for f in dataclasses.fields(cfg) if f.name != "task"):
+            mine, theirs = getattr(cfg, section), getattr(first, section)
+            if section == "train":
+                mine = dataclasses.replace(mine, seed=theirs.seed)
+            if mine != theirs:
+                diff = [f.name for f in dataclasses.fields(mine) if getattr(mine, f.name) != getattr(theirs, f.name)]
+                raise ConfigError(
+                    f"lane '{lane.name}' differs from lane '{lanes[0].name}' in {section}."
+                    f"{', '.join(diff)}: the lanes of a batch share everything but task and train.seed")
+
+
+def make_batch_trainer(lanes: list[Lane]) -> tuple[Trainer, jax.Array]:
+    """The shared trainer (its env holds the lanes' distinct tasks) and each lane's task index (L,)."""
+    task_set = tuple(dict.fromkeys(lane.cfg.task for lane in lanes))
+    trainer = make_train(lanes[0].cfg, task_set)
+    if trainer.num_devices > 1:
+        raise ConfigError(f"config key 'train.devices' = {lanes[0].cfg.train.devices}: a batch runs on "
+                          "one device (its lanes are the batch): set train.devices = 1")
+    return trainer, jnp.asarray([task_set.index(lane.cfg.task) for lane in lanes], jnp.int32)
+
+
+def init_lanes(trainer: Trainer, lanes: list[Lane], task_index: jax.Array) -> TrainingState:
+    """The lanes' fresh states stacked on a leading (L,) axis; lane i as `trainer.init` of its seed."""
+    keys = jnp.stack([jax.random.PRNGKey(lane.cfg.train.seed) for lane in lanes])
+    return jax.jit(jax.vmap(trainer.init))(keys, task_index)
+
+
+def lane_state(states: TrainingState, i: int) -> TrainingState:
+    return jax.tree.map(lambda x: x[i], states)
+
+
+def stack_states(states: list[TrainingState]) -> TrainingState:
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
+
+
+def restore_lanes(lanes: list[Lane], run_dir: Path, fresh: TrainingState) -> TrainingState:
+    """Every lane's latest checkpoint, stacked; `fresh` (init_lanes') gives the structure and
+    each lane's task index (a lane may have been trained alone, as task 0 of its own env).
+    CheckpointError where a lane has none, or the lanes stand at different updates."""
+    restored = []
+    for i, lane in enumerate(lanes):
+        template = lane_state(fresh, i)
+        ts = checkpoint.CheckpointManager(run_dir / lane.name).restore_latest(template)
+        info = {**ts.env_state.info, "task": template.env_state.info["task"]}
+        restored.append(ts.replace(env_state=ts.env_state.replace(info=info)))
+    updates = {lane.name: int(ts.update) for lane, ts in zip(lanes, restored)}
+    if len(set(updates.values())) > 1:
+        raise checkpoint.CheckpointError(
+            f"the lanes of {run_dir} stand at different updates {updates}: continue each alone "
+            "(python -m a1_brax.train --resume <run_dir>/<lane>)")
+    return stack_states(restored)
+
+
+def _progress_line(update: int, total: int, rate: float, lanes: list[Lane], metrics: dict) -> str:
+    parts = [f"[{update:>5}/{total}] {rate / 1e3:6.1f}k steps/s ({len(lanes)} lanes)"]
+    for i, lane in enumerate(lanes):
+        last = lambda key: float(metrics[key][i][-1])
+        parts.append(f"{lane.name}: len {last('episode/length'):6.0f} ret {last('episode/return'):7.1f} "
+                     f"v {last('velocity/tracked'):+.2f}")
+    return " | ".join(parts)
+
+
+def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit: float = 0.0,
+              quiet: bool = False) -> TrainingState:
+    """Trains the lanes to `train.num_updates` in `run_dir`, in chunks of `train.updates_per_call`:
+    metrics per lane, checkpoints of every lane every `train.checkpoint_every` updates, at the
+    end, and when `time_limit` (s since the call, 0: none) would be passed by one more chunk,
+    where it stops (continue with `resume`). Returns the stacked states."""
+    start = time.time()
+    run_dir = Path(run_dir)
+    if not resume:
+        for lane in lanes:
+            check_new_run(run_dir / lane.name, resume=False)
+    trainer, task_index = make_batch_trainer(lanes)
+    states = init_lanes(trainer, lanes, task_index)
+    managers = [checkpoint.CheckpointManager(run_dir / lane.name, keep=lane.cfg.train.keep_checkpoints)
+                for lane in lanes]
+    if resume:
+        states = restore_lanes(lanes, run_dir, states)
+        if not quiet:
+            print(f"resumed {len(lanes)} lanes of {run_dir} at update {int(states.update[0])}", flush=True)
+    else:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        lanes_doc = [{"name": lane.name, "task": lane.cfg.task.name, "seed": lane.cfg.train.seed} for lane in lanes]
+        (run_dir / LANES_FILE).write_text(json.dumps(lanes_doc, indent=2) + "\n")
+        for lane in lanes:
+            checkpoint.write_config(run_dir / lane.name, lane.cfg)
+
+    train_cfg = lanes[0].cfg.train
+    total = train_cfg.num_updates
+    steps_per_update = lanes[0].cfg.env.num_worlds * train_cfg.rollout_steps
+    run_chunk = jax.jit(lambda s, n: jax.vmap(lambda ts: trainer.run(ts, n))(s),
+                        static_argnums=1, donate_argnums=0)
+    loggers = [MetricsLogger(run_dir / lane.name) for lane in lanes]
+    update = int(states.update[0])
+    while update < total:
+        n = min(train_cfg.updates_per_call, total - update)
+        t0 = time.time()
+        states, metrics = run_chunk(states, n)
+        metrics = jax.device_get(metrics)  # (L, n) each
+        dt = time.time() - t0
+        update = int(states.update[0])
+        for i, logger in enumerate(loggers):
+            logger.log_chunk(update - n, {k: v[i] for k, v in metrics.items()},
+                             wall_time=time.time() - start, steps_per_update=steps_per_update,
+                             chunk_seconds=dt)
+        if not quiet:
+            print(_progress_line(update, total, len(lanes) * n * steps_per_update / dt, lanes, metrics),
+                  flush=True)
+        out_of_time = time_limit > 0 and time.time() - start + dt > time_limit
+        if update % train_cfg.checkpoint_every == 0 or update == total or out_of_time:
+            for i, (lane, manager) in enumerate(zip(lanes, managers)):
+                manager.save(lane_state(states, i), lane.cfg)
+        if out_of_time and update < total:
+            if not quiet:
+                print(f"time limit: stopped at update {update}; continue with --resume {run_dir}", flush=True)
+            break
+    for logger in loggers:
+        logger.close()
+    return states
+
+
+def read_lanes(run_dir: Path, overrides: dict[str, str]) -> list[Lane]:
+    """The lanes of the batch in `run_dir`, each with its saved config and the overrides."""
+    path = Path(run_dir) / LANES_FILE
+    if not path.is_file():
+        raise checkpoint.CheckpointError(f"{run_dir} is not a batch run (no {LANES_FILE})")
+    try:
+        names = [entry["name"] for entry in json.loads(path.read_text())]
+    except (ValueError, KeyError, TypeError) as err:
+        raise checkpoint.CheckpointError(f"{path} is unreadable: {err}") from err
+    lanes = [Lane(name, with_overrides(checkpoint.read_config(Path(run_dir) / name), overrides)) for name in names]
+    check_lanes(lanes)
+    return lanes
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Train several tasks and seeds as the lanes of one program.")
+    parser.add_argument("--tasks", nargs="+", default=["forward"], help=f"of: {', '.join(available_tasks())}")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--time-limit", type=float, default=0.0, metavar="SECONDS",
+                        help="checkpoint and stop before this many seconds have passed (0: none)")
+    add_run_arguments(parser, "env.num_worlds=100")
+    args = parser.parse_args(argv)
+    try:
+        overrides = parse_overrides(args.overrides)
+        if args.resume is not None:
+            run_dir, lanes = args.resume, read_lanes(args.resume, overrides)
+        else:
+            lanes = lane_configs(args.tasks, args.seeds, overrides, args.profile)
+            stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+            run_dir = args.run_dir or Path("runs") / f"batch-{stamp}"
+        cfg = lanes[0].cfg
+        print(f"run dir {run_dir} | lanes {', '.join(lane.name for lane in lanes)} | {cfg.env.num_worlds} "
+              f"worlds x {cfg.train.rollout_steps} steps x {cfg.train.num_updates} updates each | "
+              f"{jax.devices()[0]}", flush=True)
+        states = run_batch(lanes, Path(run_dir), resume=args.resume is not None, time_limit=args.time_limit)
+    except (ConfigError, checkpoint.CheckpointError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if int(states.update[0]) == cfg.train.num_updates:
+        print(f"done: {run_dir}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

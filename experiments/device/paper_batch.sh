@@ -1,0 +1,30 @@
+# GPU call: the paper's configuration (100 worlds x 128 steps x 5000 updates) of TASKS as the
+# lanes of one program (a1_brax/batch.py), stopping with a checkpoint before the call's limit.
+# The batch lives in runs/carry/paper, which travels both ways: carry it in (it is resumed when it
+# holds lanes.json) and unpack what comes back with experiments/device/unpack_batch.sh.
+# Usage there: TASKS="forward backward turn_cw turn_ccw" STOP_AT=540 bash experiments/device/paper_batch.sh
+# Brings back $OUT/<lane>.tar.gz (config, metrics, latest policy, the policy snapshots of this
+# call, the latest checkpoint) and $OUT/batch.log.
+source experiments/device/setup.sh || exit 1
+dir=runs/carry/paper
+export JAX_COMPILATION_CACHE_DIR=$PWD/runs/jax_cache  # reused while the machine stays warm
+touch /tmp/call_start
+if [ -f "$dir/lanes.json" ]; then
+  start="--resume $dir"
+else
+  start="--run-dir $dir --tasks ${TASKS:-forward backward turn_cw turn_ccw} --profile paper"
+fi
+limit=$(( ${STOP_AT:-540} - SECONDS ))  # seconds left for python, packing excluded
+echo "python gets ${limit}s"
+python3 -m a1_brax.batch $start --time-limit "$limit" $BATCH_ARGS 2>&1 | grep --line-buffered -v warp \
+  | tee "$OUT/batch.log" | awk 'NR <= 3 || NR % 10 == 0'
+tail -n 2 "$OUT/batch.log"
+for lane_dir in "$dir"/*/; do
+  lane=$(basename "$lane_dir")
+  latest=$(ls "$lane_dir/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1)
+  [ -n "$latest" ] || continue
+  (cd "$dir" && { ls lanes.json "$lane"/config.json "$lane"/metrics.jsonl "$lane"/policy.msgpack;
+    find "$lane/policies" -type f -newer /tmp/call_start; find "$lane/checkpoints/$latest"; } \
+    | tar czf "$OUT/$lane.tar.gz" --no-recursion -T -)
+  echo "$lane: checkpoint $latest, $(du -h "$OUT/$lane.tar.gz" | cut -f1)"
+done
