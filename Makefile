@@ -9,7 +9,10 @@ SET ?=
 EPISODES ?= 100
 CHECKPOINT ?= $(or $(wildcard policies/$(TASK).msgpack),$(lastword $(sort $(wildcard runs/$(TASK)-*))))
 
-.PHONY: venv test demo train distill eval bench notebook clean
+TASKS ?= forward backward turn_cw turn_ccw
+SEEDS ?= 0
+
+.PHONY: venv test demo train train-batch distill eval bench notebook clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,6 +30,9 @@ demo: $(VENV)/.installed
 
 train: $(VENV)/.installed
 	$(PY) -m a1_brax.train --task $(TASK) $(if $(PROFILE),--profile $(PROFILE)) $(foreach s,$(SET),--set $(s))
+
+train-batch: $(VENV)/.installed
+	$(PY) -m a1_brax.batch --tasks $(TASKS) --seeds $(SEEDS) $(if $(PROFILE),--profile $(PROFILE)) $(foreach s,$(SET),--set $(s))
 
 distill: $(VENV)/.installed
 	$(PY) -m a1_brax.distill --profile $(or $(PROFILE),distill) $(foreach s,$(SET),--set $(s))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from a1_brax import rewards
-from a1_brax.config import TASKS, load_config
+from a1_brax.config import TASKS, ConfigError, load_config
 from a1_brax.env import make_env
 from a1_brax.robot import CONTACT_FORCE_THRESHOLD, JOINTS, TORQUE_LIMIT
 from conftest import native_data, native_foot_forces, random_rollout, set_info
@@ -603,3 +603,48 @@ def test_with_command_sets_info_and_observation(omni_env):
     batch = env.with_command(batch, commands)
     np.testing.assert_array_equal(np.asarray(batch.obs[:, 49:]), np.asarray(commands))
     np.testing.assert_array_equal(np.asarray(batch.obs[:, :49]), np.asarray(state.obs[None, :49].repeat(2, 0)))
+
+
+# --- task sets (batch.py) ---------------------------------------------------------------------
+def _moving(state, qvel):
+    """`state`'s robot given body velocities (forward, sideways, yaw: what the tasks reward)."""
+    return state.replace(pipeline_state=state.pipeline_state.replace(qvel=jnp.asarray(qvel, jnp.float32)))
+
+
+def test_a_world_of_a_task_set_plays_its_own_task():
+    """A world of task 1 in an env of (forward, turn_cw) gets turn_cw's command, observation,
+    reward terms and tracked velocity, as turn_cw's own env gives them; task 0 stays forward's.
+    (`transition` without the physics step: the same measurements into both envs.)"""
+    fwd, cw = load_config("forward"), load_config("turn_cw")
+    both = make_env(fwd, (fwd.task, cw.task))
+    alone = {0: make_env(fwd), 1: make_env(cw)}
+    assert both.observation_size == 49
+    from a1_brax.robot import measure
+    qvel = np.zeros(18)
+    qvel[[0, 1, 5]] = [0.5, 0.1, -0.7]  # forward, sideways (m/s), yaw (rad/s)
+    terms = {}
+    for task in (0, 1):
+        key = jax.random.PRNGKey(task)
+        mine, theirs = both.reset(key, task), alone[task].reset(key)
+        assert int(mine.info["task"]) == task
+        assert float(mine.info["command"]) == float(theirs.info["command"]) == pytest.approx((0.8, 1.0)[task])
+        np.testing.assert_array_equal(np.asarray(mine.obs), np.asarray(theirs.obs))
+        data = _moving(mine, qvel).pipeline_state
+        m = measure(both.robot, data)
+        args = (m, mine.info["last_target"], m.joint_pos, jnp.zeros(12), jnp.asarray(True), jax.random.PRNGKey(9))
+        got, want = both.transition(mine.info, *args), alone[task].transition(theirs.info, *args)
+        for name in rewards.TERMS:
+            assert float(got["terms"][name]) == pytest.approx(float(want["terms"][name]), rel=1e-6, abs=1e-9), name
+        np.testing.assert_array_equal(np.asarray(got["obs"]), np.asarray(want["obs"]))
+        terms[task] = got["terms"]
+    # The two tasks really differ here: forward pays V_x / 0.8, turn_cw pays -W_z / 1.0.
+    v, w = float(m.lin_vel[0]), float(m.ang_vel[2])
+    assert v > 0.4 and w < -0.6
+    assert float(terms[0]["velocity"]) == pytest.approx(fwd.reward.velocity * v / 0.8, rel=1e-5)
+    assert float(terms[1]["velocity"]) == pytest.approx(cw.reward.velocity * min(-w / 1.0, 1.0), rel=1e-5)
+
+
+def test_tasks_that_observe_differently_cannot_share_an_env():
+    fwd, speed = load_config("forward"), load_config("forward_speed")
+    with pytest.raises(ConfigError, match="cannot share one env"):
+        make_env(fwd, (fwd.task, speed.task))

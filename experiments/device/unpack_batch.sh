@@ -1,21 +1,44 @@
-# Here, after a paper_batch.sh call: unpack its lane tarballs from FILES_AT (the call's files)
-# into runs/device/paper (everything, snapshots accumulating) and rebuild runs/carry/paper, what
-# the next call carries (lanes.json, each lane's config, metrics, latest policy and only its
-# latest checkpoint, so that four lanes and the wheels stay within the 64 MiB of a carry).
+# Here, after a paper_batch.sh call: unpack what it brought back (FILES_AT) into runs/device/paper,
+# where everything accumulates (metrics merged by update, snapshots, checkpoints), and rebuild
+# runs/carry/paper, what the next call carries: lanes.json and each lane's config and latest
+# checkpoint only (no metrics: the device appends the new ones to an empty file), so that four
+# 100-world lanes (9 MB each) and the wheels stay within the 64 MiB of a carry.
 # Usage: bash experiments/device/unpack_batch.sh <files_at>
 set -euo pipefail
 files_at=$1
 all=runs/device/paper carry=runs/carry/paper
+py=python3; [ -x .venv/bin/python ] && py=.venv/bin/python
 mkdir -p "$all"
-for tarball in "$files_at"/*.tar.gz; do tar xzf "$tarball" -C "$all"; done
-cp "$files_at/batch.log" "$all/batch-$(date +%H%M%S).log" 2>/dev/null || true
+incoming=$(mktemp -d)
+for tarball in "$files_at"/*.tar.gz; do tar xzf "$tarball" -C "$incoming"; done
+if ls "$files_at"/policies.tar.gz.part* >/dev/null 2>&1; then
+  cat "$files_at"/policies.tar.gz.part* | tar xzf - -C "$incoming"
+fi
+for lane_dir in "$incoming"/*/; do  # merge the metrics by update (the newer record wins)
+  lane=$(basename "$lane_dir")
+  "$py" - "$all/$lane/metrics.jsonl" "$lane_dir/metrics.jsonl" <<'PY'
+import json, sys
+from pathlib import Path
+old, new = Path(sys.argv[1]), Path(sys.argv[2])
+records = {}
+for path in (old, new):
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            if line.strip():
+                records[json.loads(line)["update"]] = line
+new.write_text("".join(records[u] + "\n" for u in sorted(records)))
+PY
+done
+cp -r "$incoming"/. "$all"/
+rm -rf "$incoming"
+cp "$files_at/batch.log" "$all/batch-$(date +%Y%m%d-%H%M%S).log" 2>/dev/null || true
 rm -rf "$carry" && mkdir -p "$carry"
 cp "$all/lanes.json" "$carry/"
 for lane_dir in "$all"/*/; do
   lane=$(basename "$lane_dir")
   latest=$(ls "$lane_dir/checkpoints" | grep -xE '[0-9]+' | sort -n | tail -n 1)
   mkdir -p "$carry/$lane/checkpoints"
-  cp "$lane_dir"/{config.json,metrics.jsonl,policy.msgpack} "$carry/$lane/"
+  cp "$lane_dir/config.json" "$carry/$lane/"
   cp -r "$lane_dir/checkpoints/$latest" "$carry/$lane/checkpoints/"
   echo "$lane: update $latest, $(wc -l < "$lane_dir/metrics.jsonl") metric lines"
 done

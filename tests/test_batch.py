@@ -1,0 +1,71 @@
+"""a1_brax/batch.py: lanes of one program, each written, checkpointed and resumed as a run.
+
+That lane i computes what its task and seed alone compute is measured by
+experiments/batch_equivalence.py (three compiles: too slow for the suite); here the lanes are
+checked to play their own tasks through their metrics."""
+
+import dataclasses
+import json
+
+import pytest
+
+from a1_brax import batch, checkpoint
+from a1_brax.config import ConfigError
+from a1_brax.logger import read_metrics
+
+TINY = ["env.num_worlds=8", "train.rollout_steps=8", "train.num_updates=2", "train.updates_per_call=1",
+        "train.checkpoint_every=1", "ppo.hidden_sizes=[32,32]", "ppo.num_minibatches=2", "ppo.num_epochs=2"]
+
+
+def _args(*pairs):
+    return [arg for pair in pairs for arg in ("--set", pair)]
+
+
+def test_lanes_must_differ_only_in_task_and_seed():
+    lanes = batch.lane_configs(["forward", "turn_cw"], [0, 3], {}, None)
+    assert [lane.name for lane in lanes] == ["forward-s0", "forward-s3", "turn_cw-s0", "turn_cw-s3"]
+    assert [lane.cfg.train.seed for lane in lanes] == [0, 3, 0, 3]
+    other = dataclasses.replace(lanes[1].cfg, ppo=dataclasses.replace(lanes[1].cfg.ppo, learning_rate=1e-3))
+    with pytest.raises(ConfigError, match=r"in ppo\.learning_rate"):
+        batch.check_lanes([lanes[0], batch.Lane("odd", other)])
+    with pytest.raises(ConfigError, match="repeat"):
+        batch.check_lanes([lanes[0], lanes[0]])
+    with pytest.raises(ConfigError, match="task"):
+        batch.lane_configs(["forwards"], [0], {}, None)
+
+
+def test_cli_rejects_tasks_that_cannot_share_an_env(tmp_path, capsys):
+    code = batch.main(["--tasks", "forward", "forward_speed", "--run-dir", str(tmp_path / "b")])
+    assert code == 2 and "cannot share one env" in capsys.readouterr().err
+
+
+def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys):
+    run_dir = tmp_path / "batch"
+    # A time limit of 1 s: the first chunk (compile included) passes it, so the batch stops there.
+    assert batch.main(["--tasks", "forward", "turn_cw", "--run-dir", str(run_dir), "--time-limit", "1",
+                       *_args(*TINY)]) == 0
+    assert "time limit: stopped at update 1" in capsys.readouterr().out
+    lanes = json.loads((run_dir / batch.LANES_FILE).read_text())
+    assert [(lane["name"], lane["task"], lane["seed"]) for lane in lanes] == [("forward", "forward", 0),
+                                                                             ("turn_cw", "turn_cw", 0)]
+    for name in ("forward", "turn_cw"):
+        assert checkpoint.read_config(run_dir / name).task.name == name
+        assert checkpoint.CheckpointManager(run_dir / name).latest_step() == 1
+    # Resumed together to the end.
+    assert batch.main(["--resume", str(run_dir)]) == 0
+    assert "done" in capsys.readouterr().out
+    for name in ("forward", "turn_cw"):
+        records = read_metrics(run_dir / name)
+        assert [r["update"] for r in records] == [1, 2]
+        cfg, _, _, update = checkpoint.load_policy(run_dir / name)
+        assert update == 2 and cfg.task.name == name
+    # Each lane logged its own task's tracked velocity: V_x for forward, -W_z for turn_cw.
+    fwd, cw = read_metrics(run_dir / "forward"), read_metrics(run_dir / "turn_cw")
+    for r in fwd:
+        assert r["velocity/tracked"] == pytest.approx(r["velocity/forward"], abs=1e-6)
+    for r in cw:
+        assert r["velocity/tracked"] == pytest.approx(-r["velocity/yaw_rate"], abs=1e-6)
+    assert fwd[0]["reward/velocity"] != cw[0]["reward/velocity"]
+    # A directory that is not a batch is a clear error.
+    assert batch.main(["--resume", str(tmp_path / "nothing")]) == 2
+    assert "not a batch run" in capsys.readouterr().err
