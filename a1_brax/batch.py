@@ -32,10 +32,11 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from a1_brax import checkpoint
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
-from a1_brax.logger import MetricsLogger
+from a1_brax.logger import MetricsLogger, truncate_metrics
 from a1_brax.train import (
     TrainingState, Trainer, add_run_arguments, check_new_run, make_train, parse_overrides)
 
@@ -83,27 +84,45 @@ def check_lanes(lanes: list[Lane]) -> None:
 
 
 def make_batch_trainer(lanes: list[Lane]) -> tuple[Trainer, jax.Array]:
-    """The shared trainer (its env holds the lanes' distinct tasks) and each lane's task index (L,)."""
+    """The shared trainer, on one device (its env holds the lanes' distinct tasks), and each
+    lane's task index (L,). ConfigError for what a batch does not do: several devices
+    (`train.devices` > 1) and warm starts (`train.init_policy`)."""
+    cfg = lanes[0].cfg
+    if cfg.train.devices > 1:
+        raise ConfigError(f"config key 'train.devices' = {cfg.train.devices}: a batch runs on one "
+                          "device (its lanes are the batch): set train.devices = 1 (or 0)")
+    if cfg.train.init_policy:
+        raise ConfigError("config key 'train.init_policy': a batch does not warm-start; train the "
+                          "lanes from scratch, or warm-start each with python -m a1_brax.train")
     task_set = tuple(dict.fromkeys(lane.cfg.task for lane in lanes))
-    trainer = make_train(lanes[0].cfg, task_set)
-    if trainer.num_devices > 1:
-        raise ConfigError(f"config key 'train.devices' = {lanes[0].cfg.train.devices}: a batch runs on "
-                          "one device (its lanes are the batch): set train.devices = 1")
+    one_device = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, devices=1))
+    trainer = make_train(one_device, task_set)
     return trainer, jnp.asarray([task_set.index(lane.cfg.task) for lane in lanes], jnp.int32)
 
 
 def init_lanes(trainer: Trainer, lanes: list[Lane], task_index: jax.Array) -> TrainingState:
-    """The lanes' fresh states stacked on a leading (L,) axis; lane i as `trainer.init` of its seed."""
-    keys = jnp.stack([jax.random.PRNGKey(lane.cfg.train.seed) for lane in lanes])
-    return jax.jit(jax.vmap(trainer.init))(keys, task_index)
+    """The lanes' fresh states stacked on a leading (L,) axis; lane i is `trainer.init` of its
+    seed and task. One lane at a time (one compile, L calls), not vmapped: on jax 0.10's CPU
+    backend a vmapped init of the orthogonally initialised networks never finished (several of
+    its QR decompositions at once; one layer's alone did), while the GPU ran it."""
+    init = jax.jit(trainer.init)
+    return stack_states([init(jax.random.PRNGKey(lane.cfg.train.seed), task_index[i])
+                         for i, lane in enumerate(lanes)])
 
 
 def lane_state(states: TrainingState, i: int) -> TrainingState:
-    return jax.tree.map(lambda x: x[i], states)
+    """Lane i of stacked states, as host (numpy) arrays: one transfer and no compiles (slicing
+    each device array would compile a small program per leaf shape, minutes on a CPU)."""
+    return jax.tree.map(lambda x: np.asarray(x)[i, ...], states)  # [i, ...]: 0-d arrays, not numpy scalars
+
+
+def host_states(states: TrainingState) -> TrainingState:
+    return jax.device_get(states)
 
 
 def stack_states(states: list[TrainingState]) -> TrainingState:
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
+    """The lanes' states stacked on a new leading axis, on the default device."""
+    return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *states)
 
 
 def restore_lanes(lanes: list[Lane], run_dir: Path, fresh: TrainingState) -> TrainingState:
@@ -111,6 +130,7 @@ def restore_lanes(lanes: list[Lane], run_dir: Path, fresh: TrainingState) -> Tra
     each lane's task index (a lane may have been trained alone, as task 0 of its own env).
     CheckpointError where a lane has none, or the lanes stand at different updates."""
     restored = []
+    fresh = host_states(fresh)
     for i, lane in enumerate(lanes):
         template = lane_state(fresh, i)
         ts = checkpoint.CheckpointManager(run_dir / lane.name).restore_latest(template)
@@ -137,8 +157,11 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
               quiet: bool = False) -> TrainingState:
     """Trains the lanes to `train.num_updates` in `run_dir`, in chunks of `train.updates_per_call`:
     metrics per lane, checkpoints of every lane every `train.checkpoint_every` updates, at the
-    end, and when `time_limit` (s since the call, 0: none) would be passed by one more chunk,
-    where it stops (continue with `resume`). Returns the stacked states."""
+    end, and when `time_limit` (s since the call, 0: none) would be passed by one more chunk and
+    its checkpoints (as long as the last), where it stops (continue with `resume`). Returns the
+    stacked states."""
+    if time_limit < 0:
+        raise ConfigError(f"--time-limit {time_limit}: give seconds > 0, or 0 for none")
     start = time.time()
     run_dir = Path(run_dir)
     if not resume:
@@ -150,6 +173,8 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
                 for lane in lanes]
     if resume:
         states = restore_lanes(lanes, run_dir, states)
+        for lane in lanes:
+            truncate_metrics(run_dir / lane.name, int(states.update[0]))
         if not quiet:
             print(f"resumed {len(lanes)} lanes of {run_dir} at update {int(states.update[0])}", flush=True)
     else:
@@ -166,6 +191,7 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
                         static_argnums=1, donate_argnums=0)
     loggers = [MetricsLogger(run_dir / lane.name) for lane in lanes]
     update = int(states.update[0])
+    save_seconds = 0.0  # the last checkpoint's time, of every lane
     while update < total:
         n = min(train_cfg.updates_per_call, total - update)
         t0 = time.time()
@@ -180,10 +206,13 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
         if not quiet:
             print(_progress_line(update, total, len(lanes) * n * steps_per_update / dt, lanes, metrics),
                   flush=True)
-        out_of_time = time_limit > 0 and time.time() - start + dt > time_limit
+        out_of_time = time_limit > 0 and time.time() - start + dt + 2 * save_seconds > time_limit
         if update % train_cfg.checkpoint_every == 0 or update == total or out_of_time:
+            t0 = time.time()
+            host = host_states(states)
             for i, (lane, manager) in enumerate(zip(lanes, managers)):
-                manager.save(lane_state(states, i), lane.cfg)
+                manager.save(lane_state(host, i), lane.cfg)
+            save_seconds = time.time() - t0
         if out_of_time and update < total:
             if not quiet:
                 print(f"time limit: stopped at update {update}; continue with --resume {run_dir}", flush=True)
@@ -209,8 +238,9 @@ def read_lanes(run_dir: Path, overrides: dict[str, str]) -> list[Lane]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Train several tasks and seeds as the lanes of one program.")
-    parser.add_argument("--tasks", nargs="+", default=["forward"], help=f"of: {', '.join(available_tasks())}")
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--tasks", nargs="+", default=None,
+                        help=f"of: {', '.join(available_tasks())} (default: forward)")
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="default: 0")
     parser.add_argument("--time-limit", type=float, default=0.0, metavar="SECONDS",
                         help="checkpoint and stop before this many seconds have passed (0: none)")
     add_run_arguments(parser, "env.num_worlds=100")
@@ -218,9 +248,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         overrides = parse_overrides(args.overrides)
         if args.resume is not None:
+            given = [flag for flag, value in (("--tasks", args.tasks), ("--seeds", args.seeds),
+                     ("--profile", args.profile), ("--run-dir", args.run_dir)) if value is not None]
+            if given:
+                raise ConfigError(f"{', '.join(given)} with --resume: a resumed batch keeps its lanes, "
+                                  "configs and directory (change values with --set)")
             run_dir, lanes = args.resume, read_lanes(args.resume, overrides)
         else:
-            lanes = lane_configs(args.tasks, args.seeds, overrides, args.profile)
+            lanes = lane_configs(args.tasks or ["forward"], args.seeds or [0], overrides, args.profile)
             stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
             run_dir = args.run_dir or Path("runs") / f"batch-{stamp}"
         cfg = lanes[0].cfg

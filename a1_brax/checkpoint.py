@@ -92,9 +92,7 @@ class CheckpointManager:
             raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
         for candidate in sorted(self._manager.all_steps(), reverse=True):
             try:
-                saved = self._manager.restore(
-                    candidate, args=ocp.args.StandardRestore(_to_savable(template)))
-                return _from_savable(template, saved)
+                return self.restore_step(candidate, template)
             except Exception as err:  # orbax raises many kinds; all mean "unusable"
                 last_error = err
                 print(f"warning: checkpoint {candidate} in {self.run_dir} is unusable ({type(err).__name__}); "
@@ -103,11 +101,33 @@ class CheckpointManager:
             f"no usable checkpoint in {self.run_dir / 'checkpoints'} (corrupt, or saved with another "
             f"config: worlds, network sizes or task must match): {last_error}")
 
+    def restore_step(self, step: int, template):
+        """The training state of checkpoint `step` in `template`'s structure. The `UNSAVED`
+        leaves come from the template, whether or not the checkpoint holds them (those of
+        session 6's first batch do)."""
+        last_error = None
+        for item in (_to_savable(template), _to_savable(template, keep_unsaved=True)):
+            try:
+                saved = self._manager.restore(step, args=ocp.args.StandardRestore(item))
+            except Exception as err:  # a structure mismatch: try the other layout
+                last_error = err
+                continue
+            return _from_savable(template, {k: v for k, v in saved.items() if k not in UNSAVED})
+        raise last_error
 
-def _to_savable(tree) -> dict[str, Any]:
-    """The non-empty leaves of a pytree keyed by their path (orbax refuses empty arrays)."""
+
+# Leaves a checkpoint does not hold: a world's task index (`info["task"]`) is the run's own (0)
+# or, in a batch, its lane's, which the restore sets (batch.restore_lanes); leaving it out keeps
+# the checkpoints of runs from before it existed restorable.
+UNSAVED = (".env_state.info['task']",)
+
+
+def _to_savable(tree, keep_unsaved: bool = False) -> dict[str, Any]:
+    """The non-empty leaves of a pytree keyed by their path (orbax refuses empty arrays), but
+    `UNSAVED` (unless `keep_unsaved`); a restore takes those from the template."""
     leaves = jax.tree_util.tree_leaves_with_path(tree)
-    return {jax.tree_util.keystr(path): leaf for path, leaf in leaves if math.prod(jnp.shape(leaf)) > 0}
+    return {key: leaf for path, leaf in leaves if math.prod(jnp.shape(leaf)) > 0
+            and ((key := jax.tree_util.keystr(path)) not in UNSAVED or keep_unsaved)}
 
 
 def _from_savable(template, saved: dict[str, Any]):
@@ -174,10 +194,9 @@ def policy_from_checkpoint(run_dir: Path, step: int) -> tuple[Config, dict, nets
                               f"{sorted(steps)}, policy snapshots: {snapshots})")
     template = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
     try:
-        saved = manager._manager.restore(step, args=ocp.args.StandardRestore(_to_savable(template)))
+        ts = manager.restore_step(step, template)
     except Exception as err:
         raise CheckpointError(f"checkpoint {step} in {run_dir} is unusable: {err}") from err
-    ts = _from_savable(template, saved)
     params = {"actor": jax.device_get(ts.params["actor"]), "log_std": np.asarray(ts.params["log_std"])}
     normalizer = nets.Normalizer(mean=np.asarray(ts.normalizer.mean), std=np.asarray(ts.normalizer.std))
     return cfg, params, normalizer, step

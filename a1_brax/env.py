@@ -92,6 +92,9 @@ class A1Env(Env):
     def reset(self, rng: jax.Array, task=0) -> State:
         """A new episode of task `tasks[task]` in the settled standing pose, with fresh
         randomisation draws; k_c = 1 (set another with `with_curriculum`)."""
+        if isinstance(task, int) and not 0 <= task < len(self.tasks):
+            raise ValueError(f"task {task}: this env has {len(self.tasks)} task(s), "
+                             f"{[t.name for t in self.tasks]}")
         return self._reset(rng, jnp.ones(()), jnp.asarray(task, jnp.int32))
 
     @staticmethod

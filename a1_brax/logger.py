@@ -44,6 +44,16 @@ class MetricsLogger:
             self._tb.close()
 
 
+def truncate_metrics(run_dir: Path, update: int) -> None:
+    """Drops the records of `run_dir`'s metrics.jsonl past `update`: a resumed run logs again
+    the updates that followed its checkpoint (a run stopped between checkpoints)."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if path.is_file():
+        lines = [line for line in path.read_text().splitlines()
+                 if line.strip() and json.loads(line)["update"] <= update]
+        path.write_text("".join(line + "\n" for line in lines))
+
+
 def read_metrics(run_dir: Path) -> list[dict]:
     path = Path(run_dir) / "metrics.jsonl"
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]

@@ -89,6 +89,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
     cfg = env.cfg
     robot = env.robot
     n = num_episodes
+    if len(env.tasks) > 1:
+        raise ValueError("native evaluation takes an env of one task (not a batch's task set)")
     k_reset, k_run = jax.random.split(jax.random.PRNGKey(seed))
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(k_reset, n))
     info = jax.device_get({**state.info, "k_c": np.ones(n, np.float32)})

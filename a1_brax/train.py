@@ -41,6 +41,7 @@ from a1_brax.config import (
     Config, ConfigError, available_profiles, available_tasks, load_config, with_overrides)
 from a1_brax.curriculum import curriculum_factor
 from a1_brax.env import A1Env, make_env
+from a1_brax.logger import truncate_metrics
 
 
 WORLD_AXIS = "worlds"  # the mesh axis the worlds are split over
@@ -550,6 +551,7 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
         # Restored with the template's shardings; place() moves only what orbax did not.
         ts = trainer.place(manager.restore_latest(ts))
         if main_process:
+            truncate_metrics(run_dir, int(ts.update))
             print(f"resumed {run_dir} at update {int(ts.update)}", flush=True)
     else:
         if cfg.train.init_policy:

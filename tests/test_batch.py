@@ -13,8 +13,11 @@ from a1_brax import batch, checkpoint
 from a1_brax.config import ConfigError
 from a1_brax.logger import read_metrics
 
-TINY = ["env.num_worlds=8", "train.rollout_steps=8", "train.num_updates=2", "train.updates_per_call=1",
-        "train.checkpoint_every=1", "ppo.hidden_sizes=[32,32]", "ppo.num_minibatches=2", "ppo.num_epochs=2"]
+# 5-step episodes in 8-step rollouts: every world resets within each update, so the lanes'
+# metrics cover the steps after an automatic reset too (the world must keep its task there).
+TINY = ["env.num_worlds=8", "env.episode_length=5", "train.rollout_steps=8", "train.num_updates=2",
+        "train.updates_per_call=1", "train.checkpoint_every=1", "ppo.hidden_sizes=[32,32]",
+        "ppo.num_minibatches=2", "ppo.num_epochs=2"]
 
 
 def _args(*pairs):
@@ -59,13 +62,28 @@ def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys):
         assert [r["update"] for r in records] == [1, 2]
         cfg, _, _, update = checkpoint.load_policy(run_dir / name)
         assert update == 2 and cfg.task.name == name
-    # Each lane logged its own task's tracked velocity: V_x for forward, -W_z for turn_cw.
+    # Each lane logged its own task's tracked velocity, before and after its worlds' resets:
+    # V_x for forward, -W_z for turn_cw.
     fwd, cw = read_metrics(run_dir / "forward"), read_metrics(run_dir / "turn_cw")
+    assert all(r["episode/count"] >= 8 for r in fwd + cw)
     for r in fwd:
         assert r["velocity/tracked"] == pytest.approx(r["velocity/forward"], abs=1e-6)
     for r in cw:
         assert r["velocity/tracked"] == pytest.approx(-r["velocity/yaw_rate"], abs=1e-6)
     assert fwd[0]["reward/velocity"] != cw[0]["reward/velocity"]
-    # A directory that is not a batch is a clear error.
+    # Bad input is a clear error: a directory that is not a batch, flags a resume cannot take,
+    # a negative time limit.
     assert batch.main(["--resume", str(tmp_path / "nothing")]) == 2
     assert "not a batch run" in capsys.readouterr().err
+    assert batch.main(["--resume", str(run_dir), "--tasks", "backward"]) == 2
+    assert "--tasks with --resume" in capsys.readouterr().err
+    assert batch.main(["--resume", str(run_dir), "--time-limit", "-5"]) == 2
+    assert "--time-limit -5" in capsys.readouterr().err
+
+
+def test_batch_refuses_warm_starts_and_several_devices():
+    for pair, match in (("train.init_policy=policies/forward.msgpack", "init_policy"),
+                        ("train.devices=2", "one device")):
+        lanes = batch.lane_configs(["forward", "turn_cw"], [0], dict([pair.split("=")]), None)
+        with pytest.raises(ConfigError, match=match):
+            batch.make_batch_trainer(lanes)

@@ -74,3 +74,35 @@ def test_mismatched_checkpoint_is_rejected(tmp_path):
         checkpoint.CheckpointManager(tmp_path).restore_latest({"w": jnp.zeros(5)})
     with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
         checkpoint.CheckpointManager(tmp_path / "empty").restore_latest({"w": jnp.zeros(5)})
+
+
+def _training_state(value: float, task: int | None):
+    """A small TrainingState whose env info has a task index (`task`) or, as before batches, none."""
+    from brax.envs.base import State
+    from a1_brax.train import TrainingState
+
+    info = {"rng": jnp.full(2, value)} | ({} if task is None else {"task": jnp.asarray(task, jnp.int32)})
+    env = State(pipeline_state=None, obs=jnp.full(4, value), reward=jnp.zeros(()), done=jnp.zeros(()),
+                metrics={}, info=info)
+    return TrainingState(params={"w": jnp.full(3, value)}, opt_state=(), normalizer=None, env_state=env,
+                         rng=jnp.zeros(2, jnp.uint32), update=jnp.asarray(int(value), jnp.int32))
+
+
+def test_the_task_index_is_not_saved_and_older_checkpoints_restore(tmp_path):
+    """A world's task index is set on restore (the run's 0, a batch lane's own); checkpoints
+    from before it existed restore into a template that has it."""
+    assert ".env_state.info['task']" not in checkpoint._to_savable(_training_state(1.0, task=2))
+    old = checkpoint.CheckpointManager(tmp_path / "old")
+    old._manager.save(5, args=checkpoint.ocp.args.StandardSave(checkpoint._to_savable(_training_state(5.0, None))))
+    old._manager.wait_until_finished()
+    restored = checkpoint.CheckpointManager(tmp_path / "old").restore_latest(_training_state(0.0, task=1))
+    assert int(restored.update) == 5 and int(restored.env_state.info["task"]) == 1
+    np.testing.assert_array_equal(restored.params["w"], np.full(3, 5.0))
+    # A checkpoint that holds the index (session 6's first batch saved it) restores as well, and
+    # the index still comes from the template.
+    held = checkpoint.CheckpointManager(tmp_path / "held")
+    held._manager.save(7, args=checkpoint.ocp.args.StandardSave(
+        checkpoint._to_savable(_training_state(7.0, task=3), keep_unsaved=True)))
+    held._manager.wait_until_finished()
+    restored = checkpoint.CheckpointManager(tmp_path / "held").restore_latest(_training_state(0.0, task=1))
+    assert int(restored.update) == 7 and int(restored.env_state.info["task"]) == 1

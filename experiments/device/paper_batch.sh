@@ -18,9 +18,12 @@ else
 fi
 limit=$(( ${STOP_AT:-540} - SECONDS ))  # seconds left for python, packing excluded
 echo "python gets ${limit}s"
+[ "$limit" -ge 90 ] || { echo "too little time left (${limit}s) for a compile and a chunk"; exit 1; }
 python3 -m a1_brax.batch $start --time-limit "$limit" $BATCH_ARGS 2>&1 | grep --line-buffered -v warp \
   | tee "$OUT/batch.log" | awk 'NR <= 3 || NR % 10 == 0'
+status=${PIPESTATUS[0]}
 tail -n 2 "$OUT/batch.log"
+[ "$status" = 0 ] || echo "a1_brax.batch exited with $status: packing what it saved"
 for lane_dir in "$dir"/*/; do  # the lanes: what the next call needs, and the new metrics
   lane=$(basename "$lane_dir")
   latest=$(ls "$lane_dir/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1)

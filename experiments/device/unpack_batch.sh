@@ -34,8 +34,8 @@ rm -rf "$incoming"
 cp "$files_at/batch.log" "$all/batch-$(date +%Y%m%d-%H%M%S).log" 2>/dev/null || true
 rm -rf "$carry" && mkdir -p "$carry"
 cp "$all/lanes.json" "$carry/"
-for lane_dir in "$all"/*/; do
-  lane=$(basename "$lane_dir")
+for lane in $("$py" -c "import json, sys; print(' '.join(l['name'] for l in json.load(open(sys.argv[1]))))" "$all/lanes.json"); do
+  lane_dir="$all/$lane"
   latest=$(ls "$lane_dir/checkpoints" | grep -xE '[0-9]+' | sort -n | tail -n 1)
   mkdir -p "$carry/$lane/checkpoints"
   cp "$lane_dir/config.json" "$carry/$lane/"
