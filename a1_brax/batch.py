@@ -38,7 +38,7 @@ from a1_brax import checkpoint
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.logger import MetricsLogger, truncate_metrics
 from a1_brax.train import (
-    TrainingState, Trainer, add_run_arguments, check_new_run, make_train, parse_overrides)
+    TrainingState, Trainer, add_run_arguments, check_new_run, make_train, parse_overrides, run_in_chunks)
 
 LANES_FILE = "lanes.json"
 
@@ -184,41 +184,29 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
         for lane in lanes:
             checkpoint.write_config(run_dir / lane.name, lane.cfg)
 
-    train_cfg = lanes[0].cfg.train
-    total = train_cfg.num_updates
-    steps_per_update = lanes[0].cfg.env.num_worlds * train_cfg.rollout_steps
+    total = lanes[0].cfg.train.num_updates
+    steps_per_update = lanes[0].cfg.env.num_worlds * lanes[0].cfg.train.rollout_steps
+    loggers = [MetricsLogger(run_dir / lane.name, steps_per_update) for lane in lanes]
+
+    def log(first_update, metrics, **times):  # metrics (L, n): each lane's to its own run
+        for i, logger in enumerate(loggers):
+            logger.log_chunk(first_update, {k: v[i] for k, v in metrics.items()}, **times)
+
+    def save(states):
+        host = host_states(states)  # one transfer for every lane
+        for i, (lane, manager) in enumerate(zip(lanes, managers)):
+            manager.save(lane_state(host, i), lane.cfg)
+
+    progress = None if quiet else (lambda update, elapsed, rate, metrics: _progress_line(
+        update, total, rate * len(lanes) * steps_per_update, lanes, metrics))
     run_chunk = jax.jit(lambda s, n: jax.vmap(lambda ts: trainer.run(ts, n))(s),
                         static_argnums=1, donate_argnums=0)
-    loggers = [MetricsLogger(run_dir / lane.name) for lane in lanes]
-    update = int(states.update[0])
-    save_seconds = 0.0  # the last checkpoint's time, of every lane
-    while update < total:
-        n = min(train_cfg.updates_per_call, total - update)
-        t0 = time.time()
-        states, metrics = run_chunk(states, n)
-        metrics = jax.device_get(metrics)  # (L, n) each
-        dt = time.time() - t0
-        update = int(states.update[0])
-        for i, logger in enumerate(loggers):
-            logger.log_chunk(update - n, {k: v[i] for k, v in metrics.items()},
-                             wall_time=time.time() - start, steps_per_update=steps_per_update,
-                             chunk_seconds=dt)
-        if not quiet:
-            print(_progress_line(update, total, len(lanes) * n * steps_per_update / dt, lanes, metrics),
-                  flush=True)
-        out_of_time = time_limit > 0 and time.time() - start + dt + 2 * save_seconds > time_limit
-        if update % train_cfg.checkpoint_every == 0 or update == total or out_of_time:
-            t0 = time.time()
-            host = host_states(states)
-            for i, (lane, manager) in enumerate(zip(lanes, managers)):
-                manager.save(lane_state(host, i), lane.cfg)
-            save_seconds = time.time() - t0
-        if out_of_time and update < total:
-            if not quiet:
-                print(f"time limit: stopped at update {update}; continue with --resume {run_dir}", flush=True)
-            break
+    left = max(time_limit - (time.time() - start), 1e-3) if time_limit > 0 else 0.0  # setup counts
+    states = run_in_chunks(lanes[0].cfg, run_chunk, states, total, save, log, progress, left)
     for logger in loggers:
         logger.close()
+    if int(states.update[0]) < total and not quiet:
+        print(f"continue with --resume {run_dir}", flush=True)
     return states
 
 

@@ -40,7 +40,8 @@ from a1_brax import checkpoint, tasks
 from a1_brax import networks as nets
 from a1_brax.config import CONFIG_DIR, Config, ConfigError, TaskConfig
 from a1_brax.env import A1Env, make_env
-from a1_brax.train import add_run_arguments, check_new_run, config_and_run_dir, run_in_chunks
+from a1_brax.logger import MetricsLogger
+from a1_brax.train import add_run_arguments, check_new_run, config_and_run_dir, last_values, run_in_chunks
 
 BASE_OBS = 49  # the observation every task shares; the command's entries follow it
 # What teacher and student must agree on for one's actions to mean the same to the other.
@@ -275,13 +276,20 @@ def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bo
     else:
         checkpoint.write_config(run_dir, cfg)
     total = cfg.distill.iterations
-    progress = None if quiet else (lambda update, elapsed, rate, m: (
-        f"[{update:5d}/{total}] {elapsed:7.1f} s | loss {m['distill/loss']:.4f}"
-        f" | beta {m['distill/teacher_probability']:.2f} | len {m['episode/length']:6.1f}"
-        f" | fall {m['episode/fall_rate']:.2f} | err vx {m['velocity/error_vx']:.2f}"
-        f" wz {m['velocity/error_wz']:.2f}"))
+
+    def progress_line(update, elapsed, rate, metrics):
+        m = last_values(metrics)
+        return (f"[{update:5d}/{total}] {elapsed:7.1f} s | loss {m['distill/loss']:.4f}"
+                f" | beta {m['distill/teacher_probability']:.2f} | len {m['episode/length']:6.1f}"
+                f" | fall {m['episode/fall_rate']:.2f} | err vx {m['velocity/error_vx']:.2f}"
+                f" wz {m['velocity/error_wz']:.2f}")
+
     run_chunk = jax.jit(distiller.run, static_argnums=1, donate_argnums=0)
-    return run_in_chunks(cfg, run_dir, run_chunk, ds, total, manager, progress)
+    logger = MetricsLogger(run_dir, cfg.env.num_worlds * cfg.train.rollout_steps)
+    ds = run_in_chunks(cfg, run_chunk, ds, total, save=lambda state: manager.save(state, cfg),
+                       log=logger.log_chunk, progress=None if quiet else progress_line)
+    logger.close()
+    return ds
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,8 +9,10 @@ import numpy as np
 
 
 class MetricsLogger:
-    def __init__(self, run_dir: Path):
+    def __init__(self, run_dir: Path, steps_per_update: int):
+        """`steps_per_update`: env steps an update (worlds x rollout steps), for `env_steps`."""
         self.run_dir = Path(run_dir)
+        self.steps_per_update = steps_per_update
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._jsonl = open(self.run_dir / "metrics.jsonl", "a")
         try:
@@ -20,9 +22,9 @@ class MetricsLogger:
         except ImportError:  # TensorBoard logging is optional
             self._tb = None
 
-    def log_chunk(self, first_update: int, metrics: dict, wall_time: float,
-                  steps_per_update: int, chunk_seconds: float) -> None:
+    def log_chunk(self, first_update: int, metrics: dict, wall_time: float, chunk_seconds: float) -> None:
         """Writes one record per update of a chunk; `metrics` values are (n,) arrays."""
+        steps_per_update = self.steps_per_update
         n = len(next(iter(metrics.values())))
         for i in range(n):
             update = first_update + i + 1

@@ -41,7 +41,7 @@ from a1_brax.config import (
     Config, ConfigError, available_profiles, available_tasks, load_config, with_overrides)
 from a1_brax.curriculum import curriculum_factor
 from a1_brax.env import A1Env, make_env
-from a1_brax.logger import truncate_metrics
+from a1_brax.logger import MetricsLogger, truncate_metrics
 
 
 WORLD_AXIS = "worlds"  # the mesh axis the worlds are split over
@@ -499,34 +499,43 @@ def check_new_run(run_dir: Path, resume: bool) -> None:
             f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
 
 
-def run_in_chunks(cfg: Config, run_dir: Path, run_chunk, state, total: int, manager, progress,
-                  log: bool = True):
-    """`state` advanced to `total` updates by `run_chunk(state, n)` (jitted, n static; `state.update`
-    counts) in chunks of `train.updates_per_call`: each chunk's metrics to metrics.jsonl (if `log`),
-    `progress(update, elapsed_s, env_steps_per_s, last_metrics) -> str` printed (unless None), and
-    a checkpoint every `train.checkpoint_every` updates and at `total`. `train` and `distill` share it."""
-    from a1_brax.logger import MetricsLogger
+def last_values(metrics: dict) -> dict[str, float]:
+    """Each metric's value at the chunk's last update (metrics: (n,) arrays)."""
+    return {k: float(v[-1]) for k, v in metrics.items()}
 
-    logger = MetricsLogger(run_dir) if log else None
-    steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps
+
+def run_in_chunks(cfg: Config, run_chunk, state, total: int, save, log=None, progress=None,
+                  time_limit: float = 0.0):
+    """`state` advanced to `total` updates by `run_chunk(state, n)` (jitted, n static) in chunks of
+    `train.updates_per_call`. After each chunk: `log(first_update, metrics, wall_time=s,
+    chunk_seconds=s)` and `progress(update, elapsed_s, updates_per_s, metrics) -> str`, printed
+    (each skipped if None); `save(state)` every `train.checkpoint_every` updates, at `total`, and
+    when one more chunk and its save would pass `time_limit` seconds from the call (0: none),
+    where it stops. `state.update` counts the updates (a batch's stacked lanes, in lockstep:
+    `(L,)`). `train`, `distill` and `batch` share it."""
     start = time.time()
-    while int(state.update) < total:
-        n = min(cfg.train.updates_per_call, total - int(state.update))
+    done = lambda s: int(np.asarray(s.update).flat[0])
+    update, save_seconds = done(state), 0.0
+    while update < total:
+        n = min(cfg.train.updates_per_call, total - update)
         t0 = time.time()
         state, metrics = run_chunk(state, n)
         metrics = jax.device_get(metrics)
         dt = time.time() - t0
-        update = int(state.update)
-        if logger is not None:
-            logger.log_chunk(update - n, metrics, wall_time=time.time() - start,
-                             steps_per_update=steps_per_update, chunk_seconds=dt)
+        update = done(state)
+        if log is not None:
+            log(update - n, metrics, wall_time=time.time() - start, chunk_seconds=dt)
         if progress is not None:
-            last = {k: float(v[-1]) for k, v in metrics.items()}
-            print(progress(update, time.time() - start, n * steps_per_update / dt, last), flush=True)
-        if update % cfg.train.checkpoint_every == 0 or update == total:
-            manager.save(state, cfg)
-    if logger is not None:
-        logger.close()
+            print(progress(update, time.time() - start, n / dt, metrics), flush=True)
+        out_of_time = time_limit > 0 and time.time() - start + dt + 2 * save_seconds > time_limit
+        if update % cfg.train.checkpoint_every == 0 or update == total or out_of_time:
+            t0 = time.time()
+            save(state)
+            save_seconds = time.time() - t0
+        if out_of_time and update < total:
+            if progress is not None:
+                print(f"time limit: stopped at update {update}", flush=True)
+            break
     return state
 
 
@@ -562,10 +571,15 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
             checkpoint.write_config(run_dir, cfg)
     total = cfg.train.num_updates
     done_at_start = int(ts.update)
-    progress = None if quiet else (lambda update, elapsed, rate, last: _progress_line(
-        update, total, elapsed, update - done_at_start, rate, last))
-    ts = run_in_chunks(cfg, run_dir, jax.jit(trainer.run, static_argnums=1, donate_argnums=0), ts,
-                       total, manager, progress, log=main_process)
+    steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps
+    progress = None if quiet else (lambda update, elapsed, rate, metrics: _progress_line(
+        update, total, elapsed, update - done_at_start, rate * steps_per_update, last_values(metrics)))
+    logger = MetricsLogger(run_dir, steps_per_update) if main_process else None
+    ts = run_in_chunks(cfg, jax.jit(trainer.run, static_argnums=1, donate_argnums=0), ts, total,
+                       save=lambda state: manager.save(state, cfg),
+                       log=None if logger is None else logger.log_chunk, progress=progress)
+    if logger is not None:
+        logger.close()
     return ts
 
 
