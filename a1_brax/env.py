@@ -68,8 +68,9 @@ class A1Env(Env):
         self.cfg = cfg
         self.tasks = tuple(task_set) if task_set else (cfg.task,)
         self.robot: Robot = load_robot(cfg.env)
-        self._obs_mean, self._obs_std, self._obs_noise = self._obs_constants(self.tasks[0])
-        check_task_set(self.tasks, [self._obs_constants(t) for t in self.tasks])
+        constants = [self._obs_constants(t) for t in self.tasks]
+        check_task_set(self.tasks, constants)
+        self._obs_mean, self._obs_std, self._obs_noise = constants[0]
         self._init_data = self._settled_data()
 
     # --- brax Env interface -------------------------------------------------------------------
