@@ -1,38 +1,47 @@
-# GPU call: the paper's configuration (100 worlds x 128 steps x 5000 updates) of TASKS as the
-# lanes of one program (a1_brax/batch.py), stopping with a checkpoint before the call's limit.
-# The batch lives in runs/carry/paper, which travels both ways: carry it in (it is resumed when it
-# holds lanes.json) and unpack what comes back with experiments/device/unpack_batch.sh. While the
-# machine stays warm (a next call within 30 s), its own copy is still there: then leave it out of
-# `carry`, which would otherwise replace it.
-# Usage there: TASKS="forward backward turn_cw turn_ccw" STOP_AT=540 bash experiments/device/paper_batch.sh
-# Brings back $OUT/<lane>.tar.gz (config, this call's metrics, latest policy, latest checkpoint),
-# $OUT/policies.tar.gz.partNN (this call's policy snapshots of every lane) and $OUT/batch.log.
+# GPU call: the paper's configuration (100 worlds x 128 steps x 5000 updates) of TASKS x SEEDS as
+# the lanes of one program (a1_brax/batch.py), stopping with a checkpoint before STOP_AT seconds.
+# BATCH names the batch (default: paper); it lives in runs/carry/$BATCH, which travels both ways:
+# carry it in (it is resumed when it holds lanes.json) and unpack what comes back with
+# `bash experiments/device/unpack_batch.sh <files_at> $BATCH`. While the machine stays warm (a
+# next call within 30 s), its own copy is still there: then leave it out of `carry`, which would
+# otherwise replace it. Two batches can follow each other in one call (STOP_AT counts from each
+# script's start).
+# Usage there:
+#   STOP_AT=575 bash experiments/device/paper_batch.sh      # forward backward turn_cw turn_ccw
+#   BATCH=paper_fs TASKS=forward_speed SEEDS="0 1 2 3" SNAPSHOTS=0 STOP_AT=300 bash experiments/device/paper_batch.sh
+# Brings back $OUT/$BATCH.tar.gz.partNN (parts of 15 MB of one tarball: lanes.json and, per
+# lane, its config, this call's metrics, its latest policy, its latest checkpoint unless the lane
+# has finished, and this call's policy snapshots unless SNAPSHOTS=0) and $OUT/$BATCH.log.
 source experiments/device/setup.sh || exit 1
-dir=runs/carry/paper
+batch=${BATCH:-paper}
+dir=runs/carry/$batch
 export JAX_COMPILATION_CACHE_DIR=$PWD/runs/jax_cache  # reused while the machine stays warm
-touch /tmp/call_start
+started=/tmp/call_start_$batch
+touch "$started"
 if [ -f "$dir/lanes.json" ]; then
   start="--resume $dir"
 else
-  start="--run-dir $dir --tasks ${TASKS:-forward backward turn_cw turn_ccw} --profile paper"
+  start="--run-dir $dir --tasks ${TASKS:-forward backward turn_cw turn_ccw} --seeds ${SEEDS:-0} --profile paper"
 fi
 limit=$(( ${STOP_AT:-540} - SECONDS ))  # seconds left for python, packing excluded
-echo "python gets ${limit}s"
+echo "$batch: python gets ${limit}s"
 [ "$limit" -ge 90 ] || { echo "too little time left (${limit}s) for a compile and a chunk"; exit 1; }
 python3 -m a1_brax.batch $start --time-limit "$limit" $BATCH_ARGS 2>&1 | grep --line-buffered -v warp \
-  | tee "$OUT/batch.log" | awk 'NR <= 3 || NR % 10 == 0'
+  | tee "$OUT/$batch.log" | awk 'NR <= 3 || NR % 10 == 0'
 status=${PIPESTATUS[0]}
-tail -n 2 "$OUT/batch.log"
+tail -n 2 "$OUT/$batch.log"
 [ "$status" = 0 ] || echo "a1_brax.batch exited with $status: packing what it saved"
-for lane_dir in "$dir"/*/; do  # the lanes: what the next call needs, and the new metrics
-  lane=$(basename "$lane_dir")
-  latest=$(ls "$lane_dir/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1)
-  [ -n "$latest" ] || continue
-  (cd "$dir" && { ls lanes.json "$lane"/config.json "$lane"/metrics.jsonl "$lane"/policy.msgpack;
-    find "$lane/checkpoints/$latest"; } | tar czf "$OUT/$lane.tar.gz" --no-recursion -T -)
-  echo "$lane: checkpoint $latest, $(du -h "$OUT/$lane.tar.gz" | cut -f1)"
-done
-# This call's policy snapshots (1.2 MB each at 512x512), in parts under the 16 MiB of a file.
-(cd "$dir" && find . -path "*/policies/*" -type f -newer /tmp/call_start | tar czf - -T -) \
-  | split -b 15M -d - "$OUT/policies.tar.gz.part"
+[ -f "$dir/lanes.json" ] || exit 1
+(cd "$dir" && {
+  echo lanes.json
+  for lane_dir in */; do
+    lane=${lane_dir%/}
+    latest=$(ls "$lane/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1)
+    [ -n "$latest" ] || continue
+    ls "$lane"/config.json "$lane"/metrics.jsonl "$lane"/policy.msgpack
+    total=$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['train']['num_updates'])" "$lane/config.json")
+    if [ "$latest" -lt "$total" ]; then find "$lane/checkpoints/$latest"; fi  # a finished lane needs none
+    if [ "${SNAPSHOTS:-1}" != 0 ]; then find "$lane/policies" -type f -newer "$started" 2>/dev/null; fi
+    echo "$lane: checkpoint $latest of $total" >&2
+  done; } | tar czf - --no-recursion -T -) | split -b 15M -d - "$OUT/$batch.tar.gz.part"
 ls -la "$OUT"

@@ -1,19 +1,17 @@
-# Here, after a paper_batch.sh call: unpack what it brought back (FILES_AT) into runs/device/paper,
-# where everything accumulates (metrics merged by update, snapshots, checkpoints), and rebuild
-# runs/carry/paper, what the next call carries: lanes.json and each lane's config and latest
-# checkpoint only (no metrics: the device appends the new ones to an empty file), so that four
-# 100-world lanes (9 MB each) and the wheels stay within the 64 MiB of a carry.
-# Usage: bash experiments/device/unpack_batch.sh <files_at>
+# Here, after a paper_batch.sh call: unpack what batch BATCH (default: paper) brought back
+# (FILES_AT) into runs/device/$BATCH, where everything accumulates (metrics merged by update,
+# snapshots, checkpoints), and rebuild runs/carry/$BATCH, what the next call carries: lanes.json
+# and each lane's config and latest checkpoint only (no metrics: the device appends the new ones
+# to an empty file), so that four 100-world lanes (7-9 MB each) and the wheels stay within the
+# 64 MiB of a carry.
+# Usage: bash experiments/device/unpack_batch.sh <files_at> [BATCH]
 set -euo pipefail
-files_at=$1
-all=runs/device/paper carry=runs/carry/paper
+files_at=$1 batch=${2:-paper}
+all=runs/device/$batch carry=runs/carry/$batch
 py=python3; [ -x .venv/bin/python ] && py=.venv/bin/python
 mkdir -p "$all"
 incoming=$(mktemp -d)
-for tarball in "$files_at"/*.tar.gz; do tar xzf "$tarball" -C "$incoming"; done
-if ls "$files_at"/policies.tar.gz.part* >/dev/null 2>&1; then
-  cat "$files_at"/policies.tar.gz.part* | tar xzf - -C "$incoming"
-fi
+cat "$files_at/$batch".tar.gz.part* | tar xzf - -C "$incoming"
 for lane_dir in "$incoming"/*/; do  # merge the metrics by update (the newer record wins)
   lane=$(basename "$lane_dir")
   "$py" - "$all/$lane/metrics.jsonl" "$lane_dir/metrics.jsonl" <<'PY'
@@ -31,7 +29,7 @@ PY
 done
 cp -r "$incoming"/. "$all"/
 rm -rf "$incoming"
-cp "$files_at/batch.log" "$all/batch-$(date +%Y%m%d-%H%M%S).log" 2>/dev/null || true
+cp "$files_at/$batch.log" "$all/batch-$(date +%Y%m%d-%H%M%S).log" 2>/dev/null || true
 rm -rf "$carry" && mkdir -p "$carry"
 cp "$all/lanes.json" "$carry/"
 for lane in $("$py" -c "import json, sys; print(' '.join(l['name'] for l in json.load(open(sys.argv[1]))))" "$all/lanes.json"); do
@@ -40,6 +38,6 @@ for lane in $("$py" -c "import json, sys; print(' '.join(l['name'] for l in json
   mkdir -p "$carry/$lane/checkpoints"
   cp "$lane_dir/config.json" "$carry/$lane/"
   cp -r "$lane_dir/checkpoints/$latest" "$carry/$lane/checkpoints/"
-  echo "$lane: update $latest, $(wc -l < "$lane_dir/metrics.jsonl") metric lines"
+  echo "$lane: checkpoint $latest, metrics to update $(tail -n 1 "$lane_dir/metrics.jsonl" | "$py" -c 'import json, sys; print(json.load(sys.stdin)["update"])')"
 done
 du -sh "$carry"
