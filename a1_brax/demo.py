@@ -10,13 +10,13 @@ a short run with the `cpu` profile (a few minutes on a CPU; that robot does not 
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 from pathlib import Path
 
 from a1_brax import eval as evaluation
 from a1_brax.config import ConfigError, available_tasks, load_config
+from a1_brax.logger import read_jsonl
 
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
 
@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     policy = POLICY_DIR / f"{args.task}.msgpack"
     if policy.is_file():
         print(f"using the shipped policy {policy}", flush=True)
-        curves = POLICY_DIR / f"{args.task}.metrics.jsonl"
+        curves = POLICY_DIR / f"{args.task}.metrics.jsonl.gz"
     else:
         from a1_brax import train
 
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     if curves.is_file():
         from a1_brax.plots import learning_curves
 
-        records = [json.loads(l) for l in curves.read_text().splitlines() if l.strip()]
+        records = read_jsonl(curves)
         print(f"wrote {learning_curves(records, out / 'curves.png', f'{args.task} training')}")
     eval_args = ["--task", args.task, "--checkpoint", str(policy), "--episodes", str(args.episodes),
                  "--out", str(out), "--compare-paper", "--video", str(out / f"{args.task}.mp4")]

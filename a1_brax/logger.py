@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 from pathlib import Path
 
@@ -56,6 +57,24 @@ def truncate_metrics(run_dir: Path, update: int) -> None:
         path.write_text("".join(line + "\n" for line in lines))
 
 
+def metrics_file(run_dir: Path) -> Path | None:
+    """`run_dir`'s metrics.jsonl, else its gzipped metrics.jsonl.gz (how results are kept), else None."""
+    for name in ("metrics.jsonl", "metrics.jsonl.gz"):
+        if (Path(run_dir) / name).is_file():
+            return Path(run_dir) / name
+    return None
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """The records of a JSON-lines file, gzipped when its name ends in .gz."""
+    path = Path(path)
+    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
+
+
 def read_metrics(run_dir: Path) -> list[dict]:
-    path = Path(run_dir) / "metrics.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    """The records of `run_dir`'s metrics (`metrics_file`), one per update."""
+    path = metrics_file(run_dir)
+    if path is None:
+        raise FileNotFoundError(f"{run_dir} has no metrics.jsonl or metrics.jsonl.gz")
+    return read_jsonl(path)

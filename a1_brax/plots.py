@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from a1_brax import rewards
-from a1_brax.logger import read_metrics
+from a1_brax.logger import metrics_file, read_metrics
 
 
 def learning_curves(records: list[dict], out_png: Path, title: str = "") -> Path:
@@ -69,8 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
-    if not (args.run_dir / "metrics.jsonl").is_file():
-        print(f"error: {args.run_dir} has no metrics.jsonl", file=sys.stderr)
+    if metrics_file(args.run_dir) is None:
+        print(f"error: {args.run_dir} has no metrics.jsonl (or metrics.jsonl.gz)", file=sys.stderr)
         return 2
     out = learning_curves(read_metrics(args.run_dir), args.out or args.run_dir / "curves.png", str(args.run_dir))
     print(f"wrote {out}")

@@ -1,0 +1,36 @@
+"""a1_brax/logger.py: metrics written one line per update, truncated on resume, read back plain or gzipped."""
+
+import gzip
+
+import numpy as np
+import pytest
+
+from a1_brax.logger import MetricsLogger, metrics_file, read_metrics, truncate_metrics
+
+
+def write_run(run_dir, updates):
+    logger = MetricsLogger(run_dir, steps_per_update=128 * 100)
+    logger.log_chunk(0, {"episode/return": np.arange(1, updates + 1, dtype=np.float32) / 2},
+                     wall_time=1.0, chunk_seconds=1.0)
+    logger.close()
+
+
+def test_records_truncate_and_gzip(tmp_path):
+    write_run(tmp_path / "run", 4)
+    records = read_metrics(tmp_path / "run")
+    assert [r["update"] for r in records] == [1, 2, 3, 4]
+    assert records[2]["env_steps"] == 3 * 128 * 100 and records[2]["episode/return"] == 1.5
+    truncate_metrics(tmp_path / "run", 2)
+    assert [r["update"] for r in read_metrics(tmp_path / "run")] == [1, 2]
+    # a results folder keeps metrics.jsonl gzipped: same records
+    (tmp_path / "kept").mkdir()
+    plain = (tmp_path / "run" / "metrics.jsonl").read_bytes()
+    (tmp_path / "kept" / "metrics.jsonl.gz").write_bytes(gzip.compress(plain))
+    assert metrics_file(tmp_path / "kept").name == "metrics.jsonl.gz"
+    assert read_metrics(tmp_path / "kept") == read_metrics(tmp_path / "run")
+
+
+def test_missing_metrics(tmp_path):
+    assert metrics_file(tmp_path) is None
+    with pytest.raises(FileNotFoundError, match="no metrics.jsonl"):
+        read_metrics(tmp_path)
