@@ -152,6 +152,8 @@ def mean_std(x: np.ndarray) -> dict:
 def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
     """The Table 3 row and the extra metrics of one task and engine."""
     steps = episodes["steps"]
+    displacement = np.hypot(episodes["distance_x"], episodes["distance_y"])
+    path_length = np.abs(episodes["mean_tracked_velocity"]) * steps * cfg.env.ctrl_dt
     return {
         "task": cfg.task.name,
         "engine": engine,
@@ -167,6 +169,10 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
         "tracked_velocity": mean_std(episodes["mean_tracked_velocity"]),
         "tracking_error": {axis: mean_std(episodes[f"tracking_error_{axis}"]) for axis in tasks.COMMAND_AXES},
         "distance_x": mean_std(episodes["distance_x"]),
+        # m from the start to the end, straight; over the path's length (the tracked speed x the
+        # episode's time), the straightness of a linear task's walk: 1 straight, near 0 circling
+        "displacement": mean_std(displacement),
+        "straightness": mean_std(displacement / np.maximum(path_length, 1e-6)) if cfg.task.kind != "turn" else None,
         "reward_terms_per_step": {
             k: float(np.sum(episodes[f"reward/{k}"]) / max(np.sum(steps), 1)) for k in rewards.TERMS},
     }

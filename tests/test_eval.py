@@ -53,6 +53,13 @@ def test_table3_row_is_consistent_with_the_episodes(tiny_forward):
     walled = {**eps, "fell": np.zeros_like(eps["fell"]), "steps": np.full_like(eps["steps"], cfg.env.episode_length)}
     walled["steps"][:2] = 10
     assert evaluation.summarize(cfg, walled, "mjx")["arena_exits"] == 2
+    # Straightness: 1000 steps (10 s) at 1 m/s end 10 m away when straight, and 2 r = 2 x 10 / pi m
+    # away after half a circle of 10 m of path.
+    walks = {"steps": np.full(2, 1000), "mean_tracked_velocity": np.ones(2),
+             "distance_x": np.array([6.0, 0.0]), "distance_y": np.array([8.0, 20.0 / np.pi])}
+    walked = evaluation.summarize(cfg, {k: v[:2] for k, v in eps.items()} | walks, "mjx")
+    assert walked["displacement"]["mean"] == pytest.approx((10.0 + 20.0 / np.pi) / 2)
+    assert walked["straightness"]["mean"] == pytest.approx((1.0 + 2.0 / np.pi) / 2)
     md = evaluation.markdown_rows([row], compare_paper=True)
     assert "paper (Raisim)" in md and "529 ± 124" in md
     assert all(line.count("|") == md.splitlines()[0].count("|") for line in md.splitlines())

@@ -23,7 +23,9 @@ if [ -f "$dir/lanes.json" ]; then
 else
   start="--run-dir $dir --tasks ${TASKS:-forward backward turn_cw turn_ccw} --seeds ${SEEDS:-0} --profile paper"
 fi
-limit=$(( ${STOP_AT:-540} - SECONDS ))  # seconds left for python, packing excluded
+# python's --time-limit counts from its batch setup: its import and exit and the packing after it
+# took up to 25 s more (session 7: a call of STOP_AT=585 under timeout_s=600 was killed packing)
+limit=$(( ${STOP_AT:-540} - SECONDS - 25 ))
 echo "$batch: python gets ${limit}s"
 [ "$limit" -ge 90 ] || { echo "too little time left (${limit}s) for a compile and a chunk"; exit 1; }
 python3 -m a1_brax.batch $start --time-limit "$limit" $BATCH_ARGS 2>&1 | grep --line-buffered -v warp \
