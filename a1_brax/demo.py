@@ -51,8 +51,12 @@ def main(argv: list[str] | None = None) -> int:
     if curves.is_file():
         from a1_brax.plots import learning_curves
 
-        records = read_jsonl(curves)
-        print(f"wrote {learning_curves(records, out / 'curves.png', f'{args.task} training')}")
+        try:  # policies/forward.metrics.jsonl.gz links into experiments/results
+            records = read_jsonl(curves)
+        except (OSError, ValueError) as err:  # gzip.BadGzipFile is an OSError
+            print(f"no learning curves: {curves} does not read ({err})", file=sys.stderr)
+        else:
+            print(f"wrote {learning_curves(records, out / 'curves.png', f'{args.task} training')}")
     eval_args = ["--task", args.task, "--checkpoint", str(policy), "--episodes", str(args.episodes),
                  "--out", str(out), "--compare-paper", "--video", str(out / f"{args.task}.mp4")]
     if args.task == "forward_speed":

@@ -149,6 +149,19 @@ def mean_std(x: np.ndarray) -> dict:
     return {"mean": float(np.mean(x)), "std": float(np.std(x))}
 
 
+MIN_PATH_LENGTH = 1.0  # m: shorter walks (an early fall, standing) have no straightness
+
+
+def _straightness(cfg: Config, displacement: np.ndarray, path_length: np.ndarray) -> dict | None:
+    """Mean +- std over the episodes that walked at least MIN_PATH_LENGTH of displacement over
+    path length, for the tasks that walk along body x (linear, speed); None for the others. The
+    path length counts the tracked body-x speed only, so sideways drift can push it past 1."""
+    walked = path_length >= MIN_PATH_LENGTH
+    if cfg.task.kind not in ("linear", "speed") or not walked.any():
+        return None
+    return mean_std(displacement[walked] / path_length[walked])
+
+
 def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
     """The Table 3 row and the extra metrics of one task and engine."""
     steps = episodes["steps"]
@@ -172,7 +185,7 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
         # m from the start to the end, straight; over the path's length (the tracked speed x the
         # episode's time), the straightness of a linear task's walk: 1 straight, near 0 circling
         "displacement": mean_std(displacement),
-        "straightness": mean_std(displacement / np.maximum(path_length, 1e-6)) if cfg.task.kind != "turn" else None,
+        "straightness": _straightness(cfg, displacement, path_length),
         "reward_terms_per_step": {
             k: float(np.sum(episodes[f"reward/{k}"]) / max(np.sum(steps), 1)) for k in rewards.TERMS},
     }

@@ -58,11 +58,14 @@ def truncate_metrics(run_dir: Path, update: int) -> None:
 
 
 def metrics_file(run_dir: Path) -> Path | None:
-    """`run_dir`'s metrics.jsonl, else its gzipped metrics.jsonl.gz (how results are kept), else None."""
-    for name in ("metrics.jsonl", "metrics.jsonl.gz"):
-        if (Path(run_dir) / name).is_file():
-            return Path(run_dir) / name
-    return None
+    """`run_dir`'s metrics.jsonl, or its gzipped metrics.jsonl.gz (how results are kept), or None.
+    Both at once is refused: a run resumed in a results folder would hide the gzipped history."""
+    found = [Path(run_dir) / name for name in ("metrics.jsonl", "metrics.jsonl.gz")
+             if (Path(run_dir) / name).is_file()]
+    if len(found) == 2:
+        raise ValueError(f"{run_dir} holds both metrics.jsonl and metrics.jsonl.gz: gunzip the "
+                         "history and append the new lines to it, or move one away")
+    return found[0] if found else None
 
 
 def read_jsonl(path: Path) -> list[dict]:

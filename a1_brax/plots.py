@@ -69,7 +69,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
-    if metrics_file(args.run_dir) is None:
+    try:
+        found = metrics_file(args.run_dir)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if found is None:
         print(f"error: {args.run_dir} has no metrics.jsonl (or metrics.jsonl.gz)", file=sys.stderr)
         return 2
     out = learning_curves(read_metrics(args.run_dir), args.out or args.run_dir / "curves.png", str(args.run_dir))

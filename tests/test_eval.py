@@ -60,6 +60,10 @@ def test_table3_row_is_consistent_with_the_episodes(tiny_forward):
     walked = evaluation.summarize(cfg, {k: v[:2] for k, v in eps.items()} | walks, "mjx")
     assert walked["displacement"]["mean"] == pytest.approx((10.0 + 20.0 / np.pi) / 2)
     assert walked["straightness"]["mean"] == pytest.approx((1.0 + 2.0 / np.pi) / 2)
+    # a walk shorter than 1 m (an early fall) has no straightness; it would divide by ~0
+    walks["steps"] = np.array([1000, 50])
+    walked = evaluation.summarize(cfg, {k: v[:2] for k, v in eps.items()} | walks, "mjx")
+    assert walked["straightness"]["mean"] == pytest.approx(1.0) and walked["straightness"]["std"] == 0.0
     md = evaluation.markdown_rows([row], compare_paper=True)
     assert "paper (Raisim)" in md and "529 ± 124" in md
     assert all(line.count("|") == md.splitlines()[0].count("|") for line in md.splitlines())

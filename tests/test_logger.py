@@ -30,7 +30,12 @@ def test_records_truncate_and_gzip(tmp_path):
     assert read_metrics(tmp_path / "kept") == read_metrics(tmp_path / "run")
 
 
-def test_missing_metrics(tmp_path):
+def test_missing_or_doubled_metrics(tmp_path):
     assert metrics_file(tmp_path) is None
     with pytest.raises(FileNotFoundError, match="no metrics.jsonl"):
+        read_metrics(tmp_path)
+    # a run resumed in a results folder would log to a plain file beside the gzipped history
+    write_run(tmp_path, 2)
+    (tmp_path / "metrics.jsonl.gz").write_bytes(gzip.compress(b""))
+    with pytest.raises(ValueError, match="both metrics.jsonl and metrics.jsonl.gz"):
         read_metrics(tmp_path)

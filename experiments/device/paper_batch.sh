@@ -7,17 +7,25 @@
 # otherwise replace it. Two batches can follow each other in one call (STOP_AT counts from each
 # script's start).
 # Usage there:
-#   STOP_AT=575 bash experiments/device/paper_batch.sh      # forward backward turn_cw turn_ccw
+#   STOP_AT=575 bash experiments/device/paper_batch.sh      # forward backward turn_cw turn_ccw; timeout_s=600
 #   BATCH=paper_fs TASKS=forward_speed SEEDS="0 1 2 3" SNAPSHOTS=0 STOP_AT=300 bash experiments/device/paper_batch.sh
 # Brings back $OUT/$BATCH.tar.gz.partNN (parts of 15 MB of one tarball: lanes.json and, per
-# lane, its config, this call's metrics, its latest policy, its latest checkpoint unless the lane
-# has finished, and this call's policy snapshots unless SNAPSHOTS=0) and $OUT/$BATCH.log.
+# lane, its config, its metrics, its latest policy, its latest checkpoint unless the lane has
+# finished, and its policy snapshots of updates after SINCE, unless SNAPSHOTS=0) and
+# $OUT/$BATCH.log. SINCE (an update) defaults to each lane's checkpoint when the call starts; after
+# a call whose files did not come back, set it to the last update unpacked here, so that the
+# snapshots that call made on the warm machine come back too.
 source experiments/device/setup.sh || exit 1
 batch=${BATCH:-paper}
 dir=runs/carry/$batch
 export JAX_COMPILATION_CACHE_DIR=$PWD/runs/jax_cache  # reused while the machine stays warm
-started=/tmp/call_start_$batch
-touch "$started"
+latest_checkpoint() { ls "$1/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1; }
+declare -A since  # lane -> snapshots after this update are packed
+for lane_dir in "$dir"/*/; do
+  [ -d "$lane_dir" ] || continue
+  lane=$(basename "$lane_dir"); first=$(latest_checkpoint "$lane_dir")
+  since[$lane]=${SINCE:-${first:-0}}
+done
 if [ -f "$dir/lanes.json" ]; then
   start="--resume $dir"
 else
@@ -34,16 +42,24 @@ status=${PIPESTATUS[0]}
 tail -n 2 "$OUT/$batch.log"
 [ "$status" = 0 ] || echo "a1_brax.batch exited with $status: packing what it saved"
 [ -f "$dir/lanes.json" ] || exit 1
+rm -f "$OUT/$batch".tar.gz.part*
 (cd "$dir" && {
   echo lanes.json
   for lane_dir in */; do
     lane=${lane_dir%/}
-    latest=$(ls "$lane/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1)
-    [ -n "$latest" ] || continue
+    latest=$(latest_checkpoint "$lane")
+    [ -n "$latest" ] || { echo "$lane: no checkpoint, left out" >&2; continue; }
     ls "$lane"/config.json "$lane"/metrics.jsonl "$lane"/policy.msgpack
     total=$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['train']['num_updates'])" "$lane/config.json")
-    if [ "$latest" -lt "$total" ]; then find "$lane/checkpoints/$latest"; fi  # a finished lane needs none
-    if [ "${SNAPSHOTS:-1}" != 0 ]; then find "$lane/policies" -type f -newer "$started" 2>/dev/null; fi
-    echo "$lane: checkpoint $latest of $total" >&2
+    # the checkpoint goes unless the lane is known to have finished (it needs none then)
+    if ! [ "$latest" -ge "$total" ] 2>/dev/null; then find "$lane/checkpoints/$latest"; fi
+    if [ "${SNAPSHOTS:-1}" != 0 ]; then
+      for snapshot in "$lane"/policies/*.msgpack; do
+        [ -f "$snapshot" ] || continue
+        update=$(basename "$snapshot" .msgpack)
+        [ $((10#$update)) -gt "${since[$lane]:-0}" ] && echo "$snapshot"
+      done
+    fi
+    echo "$lane: checkpoint $latest of $total, snapshots after ${since[$lane]:-0}" >&2
   done; } | tar czf - --no-recursion -T -) | split -b 15M -d - "$OUT/$batch.tar.gz.part"
 ls -la "$OUT"
