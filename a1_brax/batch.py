@@ -116,10 +116,6 @@ def lane_state(states: TrainingState, i: int) -> TrainingState:
     return jax.tree.map(lambda x: np.asarray(x)[i, ...], states)  # [i, ...]: 0-d arrays, not numpy scalars
 
 
-def host_states(states: TrainingState) -> TrainingState:
-    return jax.device_get(states)
-
-
 def stack_states(states: list[TrainingState]) -> TrainingState:
     """The lanes' states stacked on a new leading axis, on the default device."""
     return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *states)
@@ -130,7 +126,7 @@ def restore_lanes(lanes: list[Lane], run_dir: Path, fresh: TrainingState) -> Tra
     each lane's task index (a lane may have been trained alone, as task 0 of its own env).
     CheckpointError where a lane has none, or the lanes stand at different updates."""
     restored = []
-    fresh = host_states(fresh)
+    fresh = jax.device_get(fresh)
     for i, lane in enumerate(lanes):
         template = lane_state(fresh, i)
         ts = checkpoint.CheckpointManager(run_dir / lane.name).restore_latest(template)
@@ -193,7 +189,7 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
             logger.log_chunk(first_update, {k: v[i] for k, v in metrics.items()}, **times)
 
     def save(states):
-        host = host_states(states)  # one transfer for every lane
+        host = jax.device_get(states)  # one transfer for every lane
         for i, (lane, manager) in enumerate(zip(lanes, managers)):
             manager.save(lane_state(host, i), lane.cfg)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from a1_brax import rewards
-from a1_brax.logger import metrics_file, read_metrics
+from a1_brax.logger import read_metrics
 
 
 def learning_curves(records: list[dict], out_png: Path, title: str = "") -> Path:
@@ -70,14 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     try:
-        found = metrics_file(args.run_dir)
-    except ValueError as err:
+        records = read_metrics(args.run_dir)
+    except (FileNotFoundError, ValueError) as err:  # none, or both plain and gzipped
         print(f"error: {err}", file=sys.stderr)
         return 2
-    if found is None:
-        print(f"error: {args.run_dir} has no metrics.jsonl (or metrics.jsonl.gz)", file=sys.stderr)
-        return 2
-    out = learning_curves(read_metrics(args.run_dir), args.out or args.run_dir / "curves.png", str(args.run_dir))
+    out = learning_curves(records, args.out or args.run_dir / "curves.png", str(args.run_dir))
     print(f"wrote {out}")
     return 0
 
