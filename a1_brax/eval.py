@@ -233,7 +233,7 @@ def _plot_sweep(table: list[dict], out_dir: Path) -> None:
 
     v = [r["target_speed"] for r in table]
     for key, ylabel, name, ideal in [
-        ("achieved_speed", "achieved $V_x$ (m/s)", "fig4a_speed.png", True),
+        ("achieved_speed", "achieved V_x (m/s)", "fig4a_speed.png", True),
         ("distance", "distance travelled (m)", "fig4b_distance.png", False),
     ]:
         fig, ax = plt.subplots(figsize=(4.5, 3.5))
@@ -242,7 +242,7 @@ def _plot_sweep(table: list[dict], out_dir: Path) -> None:
         ax.errorbar(v, mean, yerr=std, marker="o", capsize=3, label="a1_brax")
         if ideal:
             ax.plot(v, v, "k--", label="ideal")
-        ax.set_xlabel("target speed $V_{target}$ (m/s)")
+        ax.set_xlabel("target speed (m/s)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend()
