@@ -2,9 +2,10 @@
 # the lanes of one program (a1_brax/batch.py), stopping with a checkpoint before STOP_AT seconds.
 # BATCH names the batch (default: paper); it lives in runs/carry/$BATCH, which travels both ways:
 # carry it in (it is resumed when it holds lanes.json) and unpack what comes back with
-# `bash experiments/device/unpack_batch.sh <files_at> $BATCH`. While the machine stays warm (a
-# next call within 30 s), its own copy is still there: then leave it out of `carry`, which would
-# otherwise replace it. Two batches can follow each other in one call (STOP_AT counts from each
+# `bash experiments/device/unpack_batch.sh <files_at> $BATCH` (and, for a batch that outlives the
+# session, `bash experiments/device/keep_batch.sh save $BATCH <results dir>`: runs/ is not kept).
+# While the machine stays warm (a next call within 30 s), its own copy is still there: then leave
+# it out of `carry`, which would otherwise replace it. Two batches can follow each other in one call (STOP_AT counts from each
 # script's start).
 # Usage there:
 #   STOP_AT=575 bash experiments/device/paper_batch.sh      # forward backward turn_cw turn_ccw; timeout_s=600
@@ -20,6 +21,12 @@ batch=${BATCH:-paper}
 dir=runs/carry/$batch
 export JAX_COMPILATION_CACHE_DIR=$PWD/runs/jax_cache  # reused while the machine stays warm
 latest_checkpoint() { ls "$1/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1; }
+# a batch kept across sessions (experiments/device/keep_batch.sh) travels in the tree: unpack it
+# unless the carry (or the warm machine) already holds the batch
+if [ ! -d "$dir" ] && [ -f "experiments/carry/$batch.tar.gz" ]; then
+  mkdir -p runs/carry && tar xzf "experiments/carry/$batch.tar.gz" -C runs/carry
+  echo "$batch: from experiments/carry/$batch.tar.gz"
+fi
 declare -A since  # lane -> snapshots after this update are packed
 for lane_dir in "$dir"/*/; do
   [ -d "$lane_dir" ] || continue

@@ -1,0 +1,55 @@
+# Here: keep a paper batch across sessions. runs/ is ignored, and a new session's checkout has
+# none: session 10 started without runs/carry/paper_fs and runs/device/paper_fs, so forward_speed's
+# four seeds, at update 3750 of 5000, lost their checkpoints and the metrics of updates 1-3750.
+#   save BATCH DIR     after unpack_batch.sh: each lane's config and gzipped metrics (its whole
+#                      history, runs/device/BATCH) into DIR/<lane>/ (commit them under
+#                      experiments/results/), and, while the batch is unfinished, its carry
+#                      (runs/carry/BATCH: lanes.json, each lane's config and latest checkpoint,
+#                      7 MiB a 100-world lane) into experiments/carry/BATCH.tar.gz: commit it
+#                      too, as the next session's only copy
+#   restore BATCH DIR  in the next session: runs/device/BATCH from DIR's metrics, and
+#                      runs/carry/BATCH from experiments/carry/BATCH.tar.gz, so that the next
+#                      call carries runs/carry/BATCH and unpack_batch.sh merges into the whole history
+# The tarball is tracked, so every device call sends it with the tree (docs/GPU.md counts the
+# 64 MiB); `git rm` it once unpack_batch.sh says the batch is finished.
+# Usage: bash experiments/device/keep_batch.sh save paper_fs1 experiments/results/h100-20261216/paper_fs1
+set -euo pipefail
+shopt -s nullglob
+mode=${1:?save or restore} batch=${2:?BATCH} dir=${3:?DIR}
+all=runs/device/$batch carry=runs/carry/$batch tarball=experiments/carry/$batch.tar.gz
+case $mode in
+save)
+  [ -d "$all" ] || { echo "no $all: unpack the batch first"; exit 1; }
+  for lane_dir in "$all"/*/; do
+    lane=$(basename "$lane_dir")
+    [ -f "$lane_dir/metrics.jsonl" ] || continue
+    mkdir -p "$dir/$lane"
+    cp "$lane_dir/config.json" "$dir/$lane/"
+    gzip -9 -c "$lane_dir/metrics.jsonl" > "$dir/$lane/metrics.jsonl.gz"
+    echo "$dir/$lane: metrics to update $(tail -n 1 "$lane_dir/metrics.jsonl" | sed 's/.*"update": *\([0-9]*\).*/\1/')"
+  done
+  if [ -d "$carry" ]; then
+    mkdir -p experiments/carry
+    tar czf "$tarball" -C runs/carry "$batch"
+    echo "$tarball: $(du -h "$tarball" | cut -f1) (commit it: the next session's only copy of the checkpoints)"
+  else
+    rm -f "$tarball"
+    echo "$batch: finished, no carry to keep"
+  fi
+  ;;
+restore)
+  [ -f "$tarball" ] || { echo "no $tarball"; exit 1; }
+  [ -e "$carry" ] && { echo "$carry exists: remove it first"; exit 1; }
+  for gz in "$dir"/*/metrics.jsonl.gz; do
+    lane=$(basename "$(dirname "$gz")")
+    mkdir -p "$all/$lane"
+    cp "$(dirname "$gz")/config.json" "$all/$lane/"
+    gzip -d -c "$gz" > "$all/$lane/metrics.jsonl"
+  done
+  mkdir -p runs/carry
+  tar xzf "$tarball" -C runs/carry
+  cp "$carry/lanes.json" "$all/" 2>/dev/null || true
+  echo "$carry and $all restored: $(ls "$carry" | tr '\n' ' ')"
+  ;;
+*) echo "mode: save or restore, not $mode"; exit 1 ;;
+esac

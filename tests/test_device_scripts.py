@@ -1,0 +1,78 @@
+"""experiments/device/keep_batch.sh: a batch saved into the tree comes back byte for byte."""
+
+import gzip
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "device" / "keep_batch.sh"
+
+
+def keep_batch(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", str(SCRIPT), *args], cwd=cwd, capture_output=True, text=True)
+
+
+def files_of(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture
+def unfinished_batch(tmp_path: Path) -> Path:
+    """runs/device/b (two lanes' history) and runs/carry/b (their latest checkpoints), as
+    unpack_batch.sh leaves them."""
+    lanes = [{"name": f"forward-s{seed}", "task": "forward", "seed": seed} for seed in (0, 1)]
+    for root in ("runs/device/b", "runs/carry/b"):
+        (tmp_path / root).mkdir(parents=True)
+        (tmp_path / root / "lanes.json").write_text(json.dumps(lanes))
+    for lane in lanes:
+        config = json.dumps({"train": {"num_updates": 10}})
+        history = tmp_path / "runs/device/b" / lane["name"]
+        history.mkdir()
+        (history / "config.json").write_text(config)
+        (history / "metrics.jsonl").write_text(
+            "".join(json.dumps({"update": u, "seed": lane["seed"]}) + "\n" for u in range(1, 5)))
+        checkpoint = tmp_path / "runs/carry/b" / lane["name"] / "checkpoints" / "4"
+        checkpoint.mkdir(parents=True)
+        (checkpoint.parent.parent / "config.json").write_text(config)
+        (checkpoint / "state").write_bytes(bytes(range(256)) * (lane["seed"] + 1))
+    return tmp_path
+
+
+def test_save_then_restore_in_a_new_checkout_gives_back_the_batch(unfinished_batch: Path):
+    repo = unfinished_batch
+    before = files_of(repo / "runs")
+    saved = keep_batch(repo, "save", "b", "experiments/results/x/b")
+    assert saved.returncode == 0, saved.stdout + saved.stderr
+    assert (repo / "experiments/carry/b.tar.gz").is_file()
+    kept = repo / "experiments/results/x/b/forward-s1/metrics.jsonl.gz"
+    assert gzip.decompress(kept.read_bytes()) == (repo / "runs/device/b/forward-s1/metrics.jsonl").read_bytes()
+
+    shutil.rmtree(repo / "runs")  # what a new session's checkout looks like
+    restored = keep_batch(repo, "restore", "b", "experiments/results/x/b")
+    assert restored.returncode == 0, restored.stdout + restored.stderr
+    assert files_of(repo / "runs") == before
+
+
+def test_restore_refuses_to_overwrite_a_carry(unfinished_batch: Path):
+    repo = unfinished_batch
+    assert keep_batch(repo, "save", "b", "out/b").returncode == 0
+    again = keep_batch(repo, "restore", "b", "out/b")
+    assert again.returncode != 0 and "exists" in again.stdout
+
+
+def test_a_finished_batch_keeps_its_metrics_and_no_tarball(unfinished_batch: Path):
+    repo = unfinished_batch
+    assert keep_batch(repo, "save", "b", "out/b").returncode == 0
+    shutil.rmtree(repo / "runs/carry")  # unpack_batch.sh removes the carry of a finished batch
+    finished = keep_batch(repo, "save", "b", "out/b")
+    assert finished.returncode == 0 and "finished" in finished.stdout
+    assert not (repo / "experiments/carry/b.tar.gz").exists()
+    assert (repo / "out/b/forward-s0/metrics.jsonl.gz").is_file()
+
+
+def test_an_unknown_mode_is_named():
+    wrong = keep_batch(SCRIPT.parent, "keep", "b", "out")
+    assert wrong.returncode != 0 and "not keep" in wrong.stdout
