@@ -1,0 +1,35 @@
+# Here: the wheels a training call needs, smaller, into .whl-train/ (ignored), for calls whose
+# tree and carry press on the 64 MiB a device call may send (docs/GPU.md). From .whl/
+# (../shared/device/wheels.sh, 21 MiB) it
+#   - leaves out the wheels that only rendering uses (PyOpenGL, glfw, mediapy: training, the
+#     batch and MJX evals import none of them; checked here with them blocked, docs/GPU.md),
+#   - rewrites mujoco-mjx's wheel without mujoco/mjx/test_data/ (the models of MJX's own tests
+#     and speed test, 12 MiB unpacked; nothing else reads them), its RECORD to match.
+# Calls then carry ".whl-train" and set WHEELS=.whl-train for experiments/device/setup.sh.
+# Usage: bash experiments/device/slim_wheels.sh
+set -euo pipefail
+src=.whl dest=.whl-train
+ls "$src"/mujoco_mjx-*.whl > /dev/null || { echo "no $src/mujoco_mjx-*.whl: run ../shared/device/wheels.sh first"; exit 1; }
+grep -qxF "/$dest/" .git/info/exclude 2>/dev/null || echo "/$dest/" >> .git/info/exclude
+rm -rf "$dest" && mkdir -p "$dest"
+for wheel in "$src"/*.whl; do
+  case $(basename "$wheel") in
+    pyopengl-*|PyOpenGL-*|glfw-*|mediapy-*) ;;
+    mujoco_mjx-*)
+      python3 - "$wheel" "$dest/$(basename "$wheel")" <<'PY'
+import sys, zipfile
+drop = "mujoco/mjx/test_data/"
+with zipfile.ZipFile(sys.argv[1]) as old, zipfile.ZipFile(sys.argv[2], "w", zipfile.ZIP_DEFLATED) as new:
+    for item in old.infolist():
+        if item.filename.startswith(drop):
+            continue
+        data = old.read(item)
+        if item.filename.endswith(".dist-info/RECORD"):
+            data = b"".join(line for line in data.splitlines(keepends=True) if not line.startswith(drop.encode()))
+        new.writestr(item, data)
+PY
+      ;;
+    *) cp "$wheel" "$dest/" ;;
+  esac
+done
+du -sh "$src" "$dest"
