@@ -1,4 +1,5 @@
-"""experiments/device/keep_batch.sh: a batch saved into the tree comes back byte for byte."""
+"""experiments/device/keep_batch.sh and unpack_batch.sh: a batch kept in the tree comes back byte for byte
+and follows every unpack."""
 
 import gzip
 import json
@@ -76,3 +77,50 @@ def test_a_finished_batch_keeps_its_metrics_and_no_tarball(unfinished_batch: Pat
 def test_an_unknown_mode_is_named():
     wrong = keep_batch(SCRIPT.parent, "keep", "b", "out")
     assert wrong.returncode != 0 and "not keep" in wrong.stdout
+
+
+def test_carry_refreshes_the_tarball_reproducibly_and_removes_it_when_finished(unfinished_batch: Path):
+    repo = unfinished_batch
+    tarball = repo / "experiments/carry/b.tar.gz"
+    assert keep_batch(repo, "carry", "b").returncode == 0
+    first = tarball.read_bytes()
+    (repo / "runs/carry/b/forward-s0/checkpoints/4/state").touch()  # a new mtime, the same bytes
+    assert keep_batch(repo, "carry", "b").returncode == 0
+    assert tarball.read_bytes() == first  # no new blob in git for an unchanged checkpoint
+    shutil.rmtree(repo / "runs/carry")
+    finished = keep_batch(repo, "carry", "b")
+    assert finished.returncode == 0 and "git rm" in finished.stdout and not tarball.exists()
+
+
+def test_save_and_restore_need_a_folder(unfinished_batch: Path):
+    missing = keep_batch(unfinished_batch, "save", "b")
+    assert missing.returncode != 0 and "needs DIR" in missing.stdout
+
+
+def test_unpack_merges_the_history_and_refreshes_a_kept_tarball(unfinished_batch: Path):
+    """What a call brings back (updates 5-6, checkpoint 6) lands in the history, the carry and the tarball."""
+    import tarfile
+
+    repo = unfinished_batch
+    assert keep_batch(repo, "carry", "b").returncode == 0
+    incoming = repo / "incoming"
+    for seed in (0, 1):
+        lane = incoming / f"forward-s{seed}"
+        (lane / "checkpoints" / "6").mkdir(parents=True)
+        (lane / "checkpoints" / "6" / "state").write_bytes(b"six")
+        (lane / "config.json").write_text(json.dumps({"train": {"num_updates": 10}}))
+        (lane / "metrics.jsonl").write_text("".join(json.dumps({"update": u}) + "\n" for u in (5, 6)))
+    (incoming / "lanes.json").write_text((repo / "runs/carry/b/lanes.json").read_text())
+    files_at = repo / "files"
+    files_at.mkdir()
+    with tarfile.open(files_at / "b.tar.gz.part00", "w:gz") as packed:
+        for path in sorted(incoming.rglob("*")):
+            packed.add(path, arcname=str(path.relative_to(incoming)), recursive=False)
+    script = SCRIPT.parent / "unpack_batch.sh"
+    unpacked = subprocess.run(["bash", str(script), str(files_at), "b"], cwd=repo, capture_output=True, text=True)
+    assert unpacked.returncode == 0, unpacked.stdout + unpacked.stderr
+    history = (repo / "runs/device/b/forward-s0/metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["update"] for line in history] == [1, 2, 3, 4, 5, 6]
+    with tarfile.open(repo / "experiments/carry/b.tar.gz") as kept:
+        names = kept.getnames()
+    assert "b/forward-s1/checkpoints/6/state" in names and not any("checkpoints/4" in n for n in names)

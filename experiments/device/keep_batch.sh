@@ -7,6 +7,9 @@
 #                      (runs/carry/BATCH: lanes.json, each lane's config and latest checkpoint,
 #                      7 MiB a 100-world lane) into experiments/carry/BATCH.tar.gz: commit it
 #                      too, as the next session's only copy
+#   carry BATCH        only the tarball, refreshed from runs/carry/BATCH (or removed once the
+#                      batch has finished): unpack_batch.sh runs it after every unpack of a batch
+#                      that has one, so that the tree never sends an older checkpoint than here
 #   restore BATCH DIR  in the next session: runs/device/BATCH from DIR's metrics, and
 #                      runs/carry/BATCH from experiments/carry/BATCH.tar.gz, so that the next
 #                      call carries runs/carry/BATCH and unpack_batch.sh merges into the whole history
@@ -15,9 +18,21 @@
 # Usage: bash experiments/device/keep_batch.sh save paper_fs1 experiments/results/h100-20261216/paper_fs1
 set -euo pipefail
 shopt -s nullglob
-mode=${1:?save or restore} batch=${2:?BATCH} dir=${3:?DIR}
+mode=${1:?save, carry or restore} batch=${2:?BATCH} dir=${3:-}
 all=runs/device/$batch carry=runs/carry/$batch tarball=experiments/carry/$batch.tar.gz
+pack_carry() {  # reproducible bytes (sorted names, no times or owners): a save that changes nothing adds no blob
+  if [ -d "$carry" ]; then
+    mkdir -p experiments/carry
+    tar --sort=name --mtime=@0 --owner=0 --group=0 --numeric-owner -cf - -C runs/carry "$batch" | gzip -n > "$tarball"
+    echo "$tarball: $(du -h "$tarball" | cut -f1), $(for l in "$carry"/*/checkpoints; do echo "$(basename "$(dirname "$l")") $(ls "$l")"; done | tr '\n' ' ')(commit it: the next session's only copy of the checkpoints)"
+  else
+    rm -f "$tarball"
+    echo "$batch: finished, no carry to keep${1:+; git rm $tarball if it was committed}"
+  fi
+}
+[ "$mode" = carry ] || [ -n "$dir" ] || { echo "$mode needs DIR"; exit 1; }
 case $mode in
+carry) pack_carry 1 ;;
 save)
   [ -d "$all" ] || { echo "no $all: unpack the batch first"; exit 1; }
   for lane_dir in "$all"/*/; do
@@ -28,14 +43,7 @@ save)
     gzip -9 -c "$lane_dir/metrics.jsonl" > "$dir/$lane/metrics.jsonl.gz"
     echo "$dir/$lane: metrics to update $(tail -n 1 "$lane_dir/metrics.jsonl" | sed 's/.*"update": *\([0-9]*\).*/\1/')"
   done
-  if [ -d "$carry" ]; then
-    mkdir -p experiments/carry
-    tar czf "$tarball" -C runs/carry "$batch"
-    echo "$tarball: $(du -h "$tarball" | cut -f1) (commit it: the next session's only copy of the checkpoints)"
-  else
-    rm -f "$tarball"
-    echo "$batch: finished, no carry to keep"
-  fi
+  pack_carry
   ;;
 restore)
   [ -f "$tarball" ] || { echo "no $tarball"; exit 1; }
@@ -51,5 +59,5 @@ restore)
   cp "$carry/lanes.json" "$all/" 2>/dev/null || true
   echo "$carry and $all restored: $(ls "$carry" | tr '\n' ' ')"
   ;;
-*) echo "mode: save or restore, not $mode"; exit 1 ;;
+*) echo "mode: save, carry or restore, not $mode"; exit 1 ;;
 esac

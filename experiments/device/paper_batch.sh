@@ -24,8 +24,8 @@ latest_checkpoint() { ls "$1/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort
 # a batch kept across sessions (experiments/device/keep_batch.sh) travels in the tree: unpack it
 # unless the carry (or the warm machine) already holds the batch
 if [ ! -d "$dir" ] && [ -f "experiments/carry/$batch.tar.gz" ]; then
-  mkdir -p runs/carry && tar xzf "experiments/carry/$batch.tar.gz" -C runs/carry
-  echo "$batch: from experiments/carry/$batch.tar.gz"
+  mkdir -p runs/carry && tar xzf "experiments/carry/$batch.tar.gz" -C runs/carry || exit 1
+  echo "$batch: from experiments/carry/$batch.tar.gz: $(cd "$dir" && ls -d */checkpoints/* | tr '\n' ' ')"
 fi
 declare -A since  # lane -> snapshots after this update are packed
 for lane_dir in "$dir"/*/; do

@@ -1,16 +1,16 @@
-# Here: the wheels a training call needs, smaller, into .whl-train/ (ignored), for calls whose
+# Here: the wheels a training call needs, smaller, into .whl-train/ (ignored, 11.4 MiB), for calls whose
 # tree and carry press on the 64 MiB a device call may send (docs/GPU.md). From .whl/
 # (../shared/device/wheels.sh, 21 MiB) it
 #   - leaves out the wheels that only rendering uses (PyOpenGL, glfw, mediapy: training, the
 #     batch and MJX evals import none of them; checked here with them blocked, docs/GPU.md),
 #   - rewrites mujoco-mjx's wheel without mujoco/mjx/test_data/ (the models of MJX's own tests
-#     and speed test, 12 MiB unpacked; nothing else reads them), its RECORD to match.
+#     and speed test: 15.6 MiB unpacked, 6.2 of the wheel's 6.9 MiB; nothing else reads them),
+#     its RECORD to match.
 # Calls then carry ".whl-train" and set WHEELS=.whl-train for experiments/device/setup.sh.
 # Usage: bash experiments/device/slim_wheels.sh
 set -euo pipefail
 src=.whl dest=.whl-train
 ls "$src"/mujoco_mjx-*.whl > /dev/null || { echo "no $src/mujoco_mjx-*.whl: run ../shared/device/wheels.sh first"; exit 1; }
-grep -qxF "/$dest/" .git/info/exclude 2>/dev/null || echo "/$dest/" >> .git/info/exclude
 rm -rf "$dest" && mkdir -p "$dest"
 for wheel in "$src"/*.whl; do
   case $(basename "$wheel") in

@@ -68,3 +68,6 @@ if [ "$unfinished" = 0 ]; then
 else
   du -sh "$carry"
 fi
+# a batch kept in the tree (experiments/device/keep_batch.sh): its tarball follows this unpack
+[ -f "experiments/carry/$batch.tar.gz" ] && bash "$(dirname "$0")/keep_batch.sh" carry "$batch"
+true

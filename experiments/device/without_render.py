@@ -14,7 +14,7 @@ BLOCKED = ("OpenGL", "glfw", "mediapy")
 class BlockRender(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
         if name.split(".")[0] in BLOCKED:
-            raise ImportError(f"{name} is not in the training wheels (experiments/device/slim_wheels.sh)")
+            raise ModuleNotFoundError(f"No module named {name!r} (not in the training wheels: experiments/device/slim_wheels.sh)", name=name)
         return None
 
 
