@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-PENALTIES = ("transverse_rotation", "torso_height", "torque", "joint_speed", "slip", "work",
-             "ground_impact", "z_acceleration")
+from a1_brax.rewards import TERMS
+
+PENALTIES = tuple(name for name in TERMS if name != "velocity")  # every term but the tracking reward
 
 
 def policy_row(recipe: str, path: Path, engine: str = "mjx") -> dict:

@@ -5,6 +5,7 @@ import gzip
 import json
 import shutil
 import subprocess
+import tarfile
 from pathlib import Path
 
 import pytest
@@ -99,8 +100,6 @@ def test_save_and_restore_need_a_folder(unfinished_batch: Path):
 
 def test_unpack_merges_the_history_and_refreshes_a_kept_tarball(unfinished_batch: Path):
     """What a call brings back (updates 5-6, checkpoint 6) lands in the history, the carry and the tarball."""
-    import tarfile
-
     repo = unfinished_batch
     assert keep_batch(repo, "carry", "b").returncode == 0
     incoming = repo / "incoming"

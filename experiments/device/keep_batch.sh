@@ -56,7 +56,7 @@ restore)
   done
   mkdir -p runs/carry
   tar xzf "$tarball" -C runs/carry
-  cp "$carry/lanes.json" "$all/" 2>/dev/null || true
+  cp "$carry/lanes.json" "$all/"
   echo "$carry and $all restored: $(ls "$carry" | tr '\n' ' ')"
   ;;
 *) echo "mode: save, carry or restore, not $mode"; exit 1 ;;

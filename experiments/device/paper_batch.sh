@@ -5,8 +5,8 @@
 # `bash experiments/device/unpack_batch.sh <files_at> $BATCH` (and, for a batch that outlives the
 # session, `bash experiments/device/keep_batch.sh save $BATCH <results dir>`: runs/ is not kept).
 # While the machine stays warm (a next call within 30 s), its own copy is still there: then leave
-# it out of `carry`, which would otherwise replace it. Two batches can follow each other in one call (STOP_AT counts from each
-# script's start).
+# it out of `carry`, which would otherwise replace it. Two batches can follow each other in one
+# call (STOP_AT counts from each script's start).
 # Usage there:
 #   STOP_AT=575 bash experiments/device/paper_batch.sh      # forward backward turn_cw turn_ccw; timeout_s=600
 #   BATCH=paper_fs TASKS=forward_speed SEEDS="0 1 2 3" SNAPSHOTS=0 STOP_AT=300 bash experiments/device/paper_batch.sh
