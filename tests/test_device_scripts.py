@@ -1,5 +1,5 @@
-"""experiments/device/keep_batch.sh and unpack_batch.sh: a batch kept in the tree comes back byte for byte
-and follows every unpack."""
+"""experiments/device/keep_batch.sh, unpack_batch.sh and adopt_local_batch.sh: a batch kept in the tree
+comes back byte for byte and follows every unpack, whether a GPU call or a CPU run trained it."""
 
 import gzip
 import json
@@ -123,3 +123,43 @@ def test_unpack_merges_the_history_and_refreshes_a_kept_tarball(unfinished_batch
     with tarfile.open(repo / "experiments/carry/b.tar.gz") as kept:
         names = kept.getnames()
     assert "b/forward-s1/checkpoints/6/state" in names and not any("checkpoints/4" in n for n in names)
+
+
+def adopt(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    script = SCRIPT.parent / "adopt_local_batch.sh"
+    return subprocess.run(["bash", str(script), *args], cwd=cwd, capture_output=True, text=True)
+
+
+def test_a_batch_run_here_is_adopted_as_a_device_return(unfinished_batch: Path):
+    """A CPU resume of batch b (updates 5-6 in its own run dir, checkpoints 5 and 6, one snapshot)
+    merges into the history; the carry and the kept tarball move to its latest checkpoint."""
+    repo = unfinished_batch
+    assert keep_batch(repo, "carry", "b").returncode == 0
+    local = repo / "runs/local/b"
+    local.mkdir(parents=True)
+    (local / "lanes.json").write_text((repo / "runs/carry/b/lanes.json").read_text())
+    for seed in (0, 1):
+        lane = local / f"forward-s{seed}"
+        for update in (5, 6):
+            (lane / "checkpoints" / str(update)).mkdir(parents=True)
+            (lane / "checkpoints" / str(update) / "state").write_bytes(b"state %d" % update)
+        (lane / "policies").mkdir()
+        (lane / "policies" / "000006.msgpack").write_bytes(b"snapshot")
+        (lane / "policy.msgpack").write_bytes(b"latest")
+        (lane / "config.json").write_text(json.dumps({"train": {"num_updates": 10}}))
+        (lane / "metrics.jsonl").write_text("".join(json.dumps({"update": u}) + "\n" for u in (5, 6)))
+    adopted = adopt(repo, "runs/local/b", "b")
+    assert adopted.returncode == 0, adopted.stdout + adopted.stderr
+    history = repo / "runs/device/b/forward-s1"
+    assert [json.loads(line)["update"] for line in (history / "metrics.jsonl").read_text().splitlines()] == list(range(1, 7))
+    assert (history / "policies/000006.msgpack").read_bytes() == b"snapshot"
+    assert sorted(p.name for p in (repo / "runs/carry/b/forward-s0/checkpoints").iterdir()) == ["6"]
+    with tarfile.open(repo / "experiments/carry/b.tar.gz") as kept:
+        names = kept.getnames()
+    assert "b/forward-s0/checkpoints/6/state" in names and not any("checkpoints/5" in n for n in names)
+
+
+def test_adopt_names_a_folder_that_is_not_a_batch(tmp_path: Path):
+    (tmp_path / "run").mkdir()
+    refused = adopt(tmp_path, "run", "b")
+    assert refused.returncode != 0 and "no lanes.json" in refused.stdout

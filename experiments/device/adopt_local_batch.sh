@@ -1,0 +1,27 @@
+# Here: take a batch that trained on this machine's CPU (`python -m a1_brax.batch --run-dir
+# RUN_DIR ...`, or `--resume runs/carry/BATCH` after `keep_batch.sh restore`) into the same
+# places a device call's return goes, so that GPU calls and CPU stretches can take turns on one
+# batch: RUN_DIR is packed as paper_batch.sh packs its return (lanes.json and, per lane, config,
+# metrics, latest policy and snapshots, latest checkpoint) and handed to unpack_batch.sh, which
+# merges it into runs/device/BATCH and rebuilds runs/carry/BATCH (and the kept tarball, if any).
+# Stop the CPU run after a checkpoint (the batch checkpoints every train.checkpoint_every
+# updates); updates after its latest checkpoint are retrained from it on the next resume.
+# Usage: bash experiments/device/adopt_local_batch.sh RUN_DIR BATCH
+set -euo pipefail
+shopt -s nullglob
+run_dir=${1:?RUN_DIR} batch=${2:?BATCH}
+[ -f "$run_dir/lanes.json" ] || { echo "$run_dir: no lanes.json (not a batch run directory)"; exit 1; }
+returned=$(mktemp -d)
+(cd "$run_dir" && {
+  echo lanes.json
+  for lane_dir in */; do
+    lane=${lane_dir%/}
+    latest=$(ls "$lane/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1 || true)
+    [ -n "$latest" ] || { echo "$lane: no checkpoint, left out" >&2; continue; }
+    ls "$lane"/config.json "$lane"/metrics.jsonl "$lane"/policy.msgpack
+    find "$lane/checkpoints/$latest"
+    for snapshot in "$lane"/policies/*.msgpack; do echo "$snapshot"; done
+    echo "$lane: checkpoint $latest" >&2
+  done; } | tar czf - --no-recursion -T -) > "$returned/$batch.tar.gz.part00"
+bash "$(dirname "$0")/unpack_batch.sh" "$returned" "$batch"
+rm -rf "$returned"
