@@ -18,11 +18,14 @@ device there is no mesh and no `shard_map`: the plain single-device computation.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import functools
 import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -511,8 +514,40 @@ def run_in_chunks(cfg: Config, run_chunk, state, total: int, save, log=None, pro
     chunk_seconds=s)` and `progress(update, elapsed_s, updates_per_s, metrics) -> str`, printed
     (each skipped if None); `save(state)` every `train.checkpoint_every` updates, at `total`, and
     when one more chunk and its save would pass `time_limit` seconds from the call (0: none),
-    where it stops. `state.update` counts the updates (a batch's stacked lanes, in lockstep:
-    `(L,)`). `train`, `distill` and `batch` share it."""
+    where it stops. A first SIGINT (Ctrl-C) or SIGTERM also makes it save after the chunk in
+    flight and stop (`stop_on_signal`). `state.update` counts the updates (a batch's stacked
+    lanes, in lockstep: `(L,)`). `train`, `distill` and `batch` share it."""
+    with stop_on_signal() as stop_requested:
+        return _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, stop_requested)
+
+
+@contextlib.contextmanager
+def stop_on_signal(signals=(signal.SIGINT, signal.SIGTERM)):
+    """While active, the first of `signals` only sets the yielded list (to `[signum]`): the loop
+    checkpoints after the chunk in flight and stops, so nothing trained is lost. A second one
+    raises `KeyboardInterrupt` at once. The previous handlers are restored on exit. Outside the
+    main thread (where Python cannot take signals) the list stays empty."""
+    requested: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield requested
+        return
+
+    def handler(signum, frame):
+        if requested:
+            raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: stopped without a checkpoint")
+        requested.append(signum)
+        print(f"{signal.Signals(signum).name}: checkpointing after this chunk, then stopping "
+              "(send it again to stop at once, losing the chunk)", file=sys.stderr, flush=True)
+
+    previous = {sig: signal.signal(sig, handler) for sig in signals}
+    try:
+        yield requested
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, stop_requested):
     start = time.time()
     done = lambda s: int(np.asarray(s.update).flat[0])
     update, save_seconds = done(state), 0.0
@@ -528,13 +563,15 @@ def run_in_chunks(cfg: Config, run_chunk, state, total: int, save, log=None, pro
         if progress is not None:
             print(progress(update, time.time() - start, n / dt, metrics), flush=True)
         out_of_time = time_limit > 0 and time.time() - start + dt + 2 * save_seconds > time_limit
-        if update % cfg.train.checkpoint_every == 0 or update == total or out_of_time:
+        stop = out_of_time or bool(stop_requested)
+        if update % cfg.train.checkpoint_every == 0 or update == total or stop:
             t0 = time.time()
             save(state)
             save_seconds = time.time() - t0
-        if out_of_time and update < total:
+        if stop and update < total:
             if progress is not None:
-                print(f"time limit: stopped at update {update}", flush=True)
+                why = "time limit" if out_of_time else signal.Signals(stop_requested[0]).name
+                print(f"{why}: stopped at update {update} (checkpoint saved)", flush=True)
             break
     return state
 

@@ -163,3 +163,32 @@ def test_adopt_names_a_folder_that_is_not_a_batch(tmp_path: Path):
     (tmp_path / "run").mkdir()
     refused = adopt(tmp_path, "run", "b")
     assert refused.returncode != 0 and "no lanes.json" in refused.stdout
+
+
+def test_slim_tree_leaves_the_results_out_and_brings_them_back(tmp_path: Path):
+    """`on`: experiments/results/ is not in the working tree (so a call does not send it) and
+    nothing is staged for deletion; `size` counts only what is there; `off`: back byte for byte."""
+    script = SCRIPT.parent / "slim_tree.sh"
+    git = lambda *args: subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args],
+                                       cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+    git("init", "-q")
+    (tmp_path / "a1_brax").mkdir()
+    (tmp_path / "a1_brax/env.py").write_bytes(b"x" * 1000)
+    (tmp_path / "experiments/results/h100").mkdir(parents=True)
+    (tmp_path / "experiments/results/h100/metrics.jsonl.gz").write_bytes(bytes(range(256)) * 40)
+    git("add", "-A")
+    git("commit", "-qm", "init")
+    before = files_of(tmp_path / "experiments")
+    slim = lambda *args: subprocess.run(["bash", str(script), *args], cwd=tmp_path, capture_output=True, text=True)
+
+    assert slim("on").returncode == 0
+    assert not (tmp_path / "experiments/results").exists()
+    assert git("status", "--porcelain") == ""
+    (tmp_path / "carried").mkdir()
+    (tmp_path / "carried/w.whl").write_bytes(b"w" * 500)
+    size = slim("size", "carried")
+    assert size.returncode == 0 and size.stdout.startswith("1500 bytes"), size.stdout + size.stderr
+    assert slim("off").returncode == 0
+    assert files_of(tmp_path / "experiments") == before
+    bad = slim("shrink")
+    assert bad.returncode == 2 and "on|off|size" in bad.stderr

@@ -1,6 +1,9 @@
 """The PPO trainer: exact resume, chunking, the CLI, and learning on an easy signal."""
 
 import json
+import os
+import signal
+import types
 
 import jax
 import jax.numpy as jnp
@@ -57,6 +60,35 @@ def test_resume_is_exact(tiny, tmp_path):
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), straight.params, resumed.params)
     assert float(train.learning_rate(straight.opt_state)) == pytest.approx(float(train.learning_rate(resumed.opt_state)), rel=1e-6)
     np.testing.assert_array_equal(straight.rng, resumed.rng)
+
+
+def test_a_signal_checkpoints_after_the_chunk_in_flight_and_stops(capsys):
+    """SIGTERM (as a scheduler sends) mid-chunk: that chunk completes and is saved, no more run,
+    the previous handler comes back; a second signal interrupts at once."""
+    cfg = types.SimpleNamespace(train=types.SimpleNamespace(updates_per_call=10, checkpoint_every=1000))
+    calls, saved = [], []
+
+    def run_chunk(state, n):
+        calls.append(n)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives while the "chunk" runs
+        return types.SimpleNamespace(update=np.asarray(state.update + n)), {}
+
+    before = signal.getsignal(signal.SIGTERM)
+    state = train.run_in_chunks(cfg, run_chunk, types.SimpleNamespace(update=0), 100,
+                                save=lambda s: saved.append(int(s.update)), progress=lambda *a: "")
+    assert int(state.update) == 20 and calls == [10, 10] and saved == [20]
+    assert "SIGTERM: stopped at update 20 (checkpoint saved)" in capsys.readouterr().out
+    assert signal.getsignal(signal.SIGTERM) is before
+
+    def run_chunk_twice_signalled(state, n):
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)
+        return state, {}
+
+    with pytest.raises(KeyboardInterrupt, match="second SIGINT"):
+        train.run_in_chunks(cfg, run_chunk_twice_signalled, types.SimpleNamespace(update=0), 100, save=saved.append)
+    assert saved == [20]
 
 
 def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
