@@ -38,7 +38,7 @@ from a1_brax import checkpoint
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.logger import MetricsLogger, truncate_metrics
 from a1_brax.train import (
-    TrainingState, Trainer, add_run_arguments, check_new_run, make_train, parse_overrides, run_in_chunks)
+    TrainingState, Trainer, add_run_arguments, check_new_run, end_line, make_train, parse_overrides, run_in_chunks)
 
 LANES_FILE = "lanes.json"
 
@@ -201,8 +201,6 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
     states = run_in_chunks(lanes[0].cfg, run_chunk, states, total, save, log, progress, left)
     for logger in loggers:
         logger.close()
-    if int(states.update[0]) < total and not quiet:
-        print(f"continue with --resume {run_dir}", flush=True)
     return states
 
 
@@ -250,8 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    if int(states.update[0]) == cfg.train.num_updates:
-        print(f"done: {run_dir}", flush=True)
+    print(end_line(int(states.update[0]), cfg.train.num_updates, run_dir), flush=True)
     return 0
 
 

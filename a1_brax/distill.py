@@ -41,7 +41,8 @@ from a1_brax import networks as nets
 from a1_brax.config import CONFIG_DIR, Config, ConfigError, TaskConfig
 from a1_brax.env import A1Env, make_env
 from a1_brax.logger import MetricsLogger
-from a1_brax.train import add_run_arguments, check_new_run, config_and_run_dir, last_values, run_in_chunks
+from a1_brax.train import (
+    add_run_arguments, check_new_run, config_and_run_dir, end_line, last_values, run_in_chunks)
 
 BASE_OBS = 49  # the observation every task shares; the command's entries follow it
 # What teacher and student must agree on for one's actions to mean the same to the other.
@@ -301,11 +302,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"run dir {run_dir} | {len(cfg.distill.teachers)} teachers | {cfg.env.num_worlds} worlds x "
               f"{cfg.train.rollout_steps} steps x {cfg.distill.iterations} iterations | {jax.devices()[0]}",
               flush=True)
-        run_distillation(cfg, run_dir, resume=args.resume is not None)
+        ds = run_distillation(cfg, run_dir, resume=args.resume is not None)
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(f"done: {run_dir}", flush=True)
+    print(end_line(int(ds.update), cfg.distill.iterations, run_dir), flush=True)
     return 0
 
 

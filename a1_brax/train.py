@@ -576,6 +576,13 @@ def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, s
     return state
 
 
+def end_line(update: int, total: int, run_dir: Path) -> str:
+    """What a CLI prints when its loop returns: done, or where it stopped and how to go on."""
+    if update >= total:
+        return f"done: {run_dir}"
+    return f"stopped at update {update} of {total}: continue with --resume {run_dir}"
+
+
 def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool = False) -> TrainingState:
     """Trains `cfg` in `run_dir`, resuming from its latest checkpoint if `resume`.
 
@@ -656,11 +663,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{cfg.train.rollout_steps} steps x {cfg.train.num_updates} updates | {jax.devices()[0]}",
           flush=True)
     try:
-        run_training(cfg, run_dir, resume=args.resume is not None)
+        ts = run_training(cfg, run_dir, resume=args.resume is not None)
     except (ConfigError, checkpoint.CheckpointError) as err:  # e.g. train.devices vs the machine
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(f"done: {run_dir}", flush=True)
+    print(end_line(int(ts.update), cfg.train.num_updates, run_dir), flush=True)
     return 0
 
 

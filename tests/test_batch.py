@@ -47,7 +47,9 @@ def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys):
     # A time limit of 1 s: the first chunk (compile included) passes it, so the batch stops there.
     assert batch.main(["--tasks", "forward", "turn_cw", "--run-dir", str(run_dir), "--time-limit", "1",
                        *_args(*TINY)]) == 0
-    assert "time limit: stopped at update 1" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "time limit: stopped at update 1 (checkpoint saved)" in out
+    assert f"stopped at update 1 of 2: continue with --resume {run_dir}" in out
     lanes = json.loads((run_dir / batch.LANES_FILE).read_text())
     assert [(lane["name"], lane["task"], lane["seed"]) for lane in lanes] == [("forward", "forward", 0),
                                                                              ("turn_cw", "turn_cw", 0)]
@@ -56,7 +58,7 @@ def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys):
         assert checkpoint.CheckpointManager(run_dir / name).latest_step() == 1
     # Resumed together to the end.
     assert batch.main(["--resume", str(run_dir)]) == 0
-    assert "done" in capsys.readouterr().out
+    assert f"done: {run_dir}" in capsys.readouterr().out
     for name in ("forward", "turn_cw"):
         records = read_metrics(run_dir / name)
         assert [r["update"] for r in records] == [1, 2]
