@@ -192,3 +192,40 @@ def test_slim_tree_leaves_the_results_out_and_brings_them_back(tmp_path: Path):
     assert files_of(tmp_path / "experiments") == before
     bad = slim("shrink")
     assert bad.returncode == 2 and "on|off|size" in bad.stderr
+
+
+def test_pack_sends_the_checkpoint_of_unfinished_lanes_and_the_new_snapshots(tmp_path: Path):
+    """What paper_batch.sh brings back: the finished lane without its checkpoint, snapshots
+    after each lane's SINCE (or none with SNAPSHOTS=0), a lane without a checkpoint left out."""
+    run = tmp_path / "runs/carry/b"
+    lanes = {"done": 10, "going": 6}  # lane -> its latest checkpoint; num_updates is 10
+    for name, latest in lanes.items():
+        lane = run / name
+        (lane / "checkpoints" / str(latest)).mkdir(parents=True)
+        (lane / "checkpoints" / str(latest) / "state").write_bytes(b"s")
+        (lane / "policies").mkdir()
+        for update in (2, 4, 6):
+            (lane / "policies" / f"{update:06d}.msgpack").write_bytes(b"p")
+        for file in ("config.json", "metrics.jsonl", "policy.msgpack"):
+            (lane / file).write_text(json.dumps({"train": {"num_updates": 10}}))
+    (run / "empty").mkdir()
+    (run / "lanes.json").write_text("[]")
+    script = SCRIPT.parent / "pack_batch.sh"
+
+    def packed(*args: str, **env: str) -> list[str]:
+        out = subprocess.run(["bash", str(script), str(run), *args], cwd=tmp_path, capture_output=True,
+                             env={"PATH": "/usr/bin:/bin", **env})
+        assert out.returncode == 0, out.stderr.decode()
+        assert b"empty: no checkpoint, left out" in out.stderr
+        (tmp_path / "b.tar.gz").write_bytes(out.stdout)
+        with tarfile.open(tmp_path / "b.tar.gz") as tar:
+            return sorted(n for n in tar.getnames() if n.endswith(("state", ".msgpack", ".json")))
+
+    assert packed("going=2") == [
+        "done/config.json", "done/policies/000002.msgpack", "done/policies/000004.msgpack",
+        "done/policies/000006.msgpack", "done/policy.msgpack", "going/checkpoints/6/state", "going/config.json",
+        "going/policies/000004.msgpack", "going/policies/000006.msgpack", "going/policy.msgpack", "lanes.json"]
+    assert packed(SNAPSHOTS="0", SINCE="4") == [
+        "done/config.json", "done/policy.msgpack", "going/checkpoints/6/state", "going/config.json",
+        "going/policy.msgpack", "lanes.json"]
+    assert "going/policies/000006.msgpack" in packed(SINCE="4") and "going/policies/000004.msgpack" not in packed(SINCE="4")

@@ -12,16 +12,6 @@ shopt -s nullglob
 run_dir=${1:?RUN_DIR} batch=${2:?BATCH}
 [ -f "$run_dir/lanes.json" ] || { echo "$run_dir: no lanes.json (not a batch run directory)"; exit 1; }
 returned=$(mktemp -d)
-(cd "$run_dir" && {
-  echo lanes.json
-  for lane_dir in */; do
-    lane=${lane_dir%/}
-    latest=$(ls "$lane/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1 || true)
-    [ -n "$latest" ] || { echo "$lane: no checkpoint, left out" >&2; continue; }
-    ls "$lane"/config.json "$lane"/metrics.jsonl "$lane"/policy.msgpack
-    find "$lane/checkpoints/$latest"
-    for snapshot in "$lane"/policies/*.msgpack; do echo "$snapshot"; done
-    echo "$lane: checkpoint $latest" >&2
-  done; } | tar czf - --no-recursion -T -) > "$returned/$batch.tar.gz.part00"
+bash "$(dirname "$0")/pack_batch.sh" "$run_dir" > "$returned/$batch.tar.gz.part00"
 bash "$(dirname "$0")/unpack_batch.sh" "$returned" "$batch"
 rm -rf "$returned"

@@ -50,23 +50,6 @@ tail -n 2 "$OUT/$batch.log"
 [ "$status" = 0 ] || echo "a1_brax.batch exited with $status: packing what it saved"
 [ -f "$dir/lanes.json" ] || exit 1
 rm -f "$OUT/$batch".tar.gz.part*
-(cd "$dir" && {
-  echo lanes.json
-  for lane_dir in */; do
-    lane=${lane_dir%/}
-    latest=$(latest_checkpoint "$lane")
-    [ -n "$latest" ] || { echo "$lane: no checkpoint, left out" >&2; continue; }
-    ls "$lane"/config.json "$lane"/metrics.jsonl "$lane"/policy.msgpack
-    total=$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['train']['num_updates'])" "$lane/config.json")
-    # the checkpoint goes unless the lane is known to have finished (it needs none then)
-    if ! [ "$latest" -ge "$total" ] 2>/dev/null; then find "$lane/checkpoints/$latest"; fi
-    if [ "${SNAPSHOTS:-1}" != 0 ]; then
-      for snapshot in "$lane"/policies/*.msgpack; do
-        [ -f "$snapshot" ] || continue
-        update=$(basename "$snapshot" .msgpack)
-        [ $((10#$update)) -gt "${since[$lane]:-0}" ] && echo "$snapshot"
-      done
-    fi
-    echo "$lane: checkpoint $latest of $total, snapshots after ${since[$lane]:-0}" >&2
-  done; } | tar czf - --no-recursion -T -) | split -b 15M -d - "$OUT/$batch.tar.gz.part"
+since_args=(); for lane in "${!since[@]}"; do since_args+=("$lane=${since[$lane]}"); done
+bash experiments/device/pack_batch.sh "$dir" "${since_args[@]}" | split -b 15M -d - "$OUT/$batch.tar.gz.part"
 ls -la "$OUT"
