@@ -23,6 +23,7 @@ import dataclasses
 import datetime
 import functools
 import math
+import os
 import signal
 import sys
 import threading
@@ -517,37 +518,71 @@ def run_in_chunks(cfg: Config, run_chunk, state, total: int, save, log=None, pro
     where it stops. A first SIGINT (Ctrl-C) or SIGTERM also makes it save after the chunk in
     flight and stop (`stop_on_signal`). `state.update` counts the updates (a batch's stacked
     lanes, in lockstep: `(L,)`). `train`, `distill` and `batch` share it."""
-    with stop_on_signal() as stop_requested:
-        return _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, stop_requested)
+    with stop_on_signal() as stop:
+        return _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, stop)
+
+
+class _SignalStop:
+    """What `stop_on_signal` yields: `requested`, the first signal's number (None before it),
+    and `shielded()`, a context in which the signals wait until it ends."""
+
+    def __init__(self, signals, active: bool):
+        self.signals, self.active, self.requested = tuple(signals), active, None
+
+    def on_signal(self, signum, frame=None):
+        if self.requested is not None:  # the second: its default action, now
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        self.requested = signum
+        for sig in self.signals:  # a second one ends the process even inside a compiled chunk
+            signal.signal(sig, signal.SIG_DFL)
+        print(f"{signal.Signals(signum).name}: checkpointing after this chunk, then stopping "
+              "(send it again to end the process at once, losing the chunk)", file=sys.stderr, flush=True)
+
+    @contextlib.contextmanager
+    def shielded(self):
+        """Signals that come in the block are taken when it ends (Python runs handlers in the main
+        thread between bytecodes, so the block's Python code is never cut short by them)."""
+        if not self.active:
+            yield
+            return
+        pending = []
+        outside = {sig: signal.signal(sig, lambda signum, frame: pending.append(signum)) for sig in self.signals}
+        try:
+            yield
+        finally:
+            for sig, handler in outside.items():
+                signal.signal(sig, handler)
+            for signum in pending:
+                self.on_signal(signum)
 
 
 @contextlib.contextmanager
 def stop_on_signal(signals=(signal.SIGINT, signal.SIGTERM)):
-    """While active, the first of `signals` only sets the yielded list (to `[signum]`): the loop
-    checkpoints after the chunk in flight and stops, so nothing trained is lost. A second one
-    raises `KeyboardInterrupt` at once. The previous handlers are restored on exit. Outside the
-    main thread (where Python cannot take signals) the list stays empty."""
-    requested: list[int] = []
-    if threading.current_thread() is not threading.main_thread():
-        yield requested
+    """While active, the first of `signals` sets `.requested`: the loop checkpoints after the
+    chunk in flight and stops, so nothing trained is lost. It also gives the signals back their
+    default action, so a second one ends the process at once, even inside a compiled chunk
+    (whose end a Python handler would have to wait for), losing only that chunk; during a
+    checkpoint (`shielded`) it waits for the checkpoint to be written. The previous handlers
+    are restored on exit. Inactive (nothing installed) outside the main thread, where Python
+    cannot take signals, and with several processes (`jax.distributed`), which would have to
+    agree on the update to stop at."""
+    active = threading.current_thread() is threading.main_thread() and jax.process_count() == 1
+    stop = _SignalStop(signals, active)
+    if not active:
+        yield stop
         return
-
-    def handler(signum, frame):
-        if requested:
-            raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: stopped without a checkpoint")
-        requested.append(signum)
-        print(f"{signal.Signals(signum).name}: checkpointing after this chunk, then stopping "
-              "(send it again to stop at once, losing the chunk)", file=sys.stderr, flush=True)
-
-    previous = {sig: signal.signal(sig, handler) for sig in signals}
+    previous = {sig: signal.signal(sig, stop.on_signal) for sig in signals}
     try:
-        yield requested
+        yield stop
     finally:
         for sig, old in previous.items():
-            signal.signal(sig, old)
+            if old is not None:  # None: a handler installed outside Python, which cannot be put back
+                signal.signal(sig, old)
 
 
-def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, stop_requested):
+def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, stop: _SignalStop):
     start = time.time()
     done = lambda s: int(np.asarray(s.update).flat[0])
     update, save_seconds = done(state), 0.0
@@ -563,16 +598,16 @@ def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, s
         if progress is not None:
             print(progress(update, time.time() - start, n / dt, metrics), flush=True)
         out_of_time = time_limit > 0 and time.time() - start + dt + 2 * save_seconds > time_limit
-        stop = out_of_time or bool(stop_requested)
-        if update % cfg.train.checkpoint_every == 0 or update == total or stop:
+        if update % cfg.train.checkpoint_every == 0 or update == total or out_of_time or stop.requested:
             t0 = time.time()
-            save(state)
+            with stop.shielded():  # a signal now waits for the whole checkpoint (every lane's)
+                save(state)
             save_seconds = time.time() - t0
-        if stop and update < total:
-            if progress is not None:
-                why = "time limit" if out_of_time else signal.Signals(stop_requested[0]).name
-                print(f"{why}: stopped at update {update} (checkpoint saved)", flush=True)
-            break
+            if (out_of_time or stop.requested) and update < total:  # a signal in the save counts too
+                if progress is not None:
+                    why = "time limit" if out_of_time else signal.Signals(stop.requested).name
+                    print(f"{why}: stopped at update {update} (checkpoint saved)", flush=True)
+                break
     return state
 
 

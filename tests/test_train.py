@@ -3,6 +3,8 @@
 import json
 import os
 import signal
+import subprocess
+import sys
 import types
 
 import jax
@@ -62,33 +64,74 @@ def test_resume_is_exact(tiny, tmp_path):
     np.testing.assert_array_equal(straight.rng, resumed.rng)
 
 
-def test_a_signal_checkpoints_after_the_chunk_in_flight_and_stops(capsys):
-    """SIGTERM (as a scheduler sends) mid-chunk: that chunk completes and is saved, no more run,
-    the previous handler comes back; a second signal interrupts at once."""
-    cfg = types.SimpleNamespace(train=types.SimpleNamespace(updates_per_call=10, checkpoint_every=1000))
-    calls, saved = [], []
+def _counting_chunks(signal_at_call=None):
+    """A fake `run_chunk` that adds n to `state.update` and, on call `signal_at_call`, sends
+    this process SIGTERM (as a scheduler would, while the chunk runs); and its call log."""
+    calls = []
 
     def run_chunk(state, n):
         calls.append(n)
-        if len(calls) == 2:
-            os.kill(os.getpid(), signal.SIGTERM)  # arrives while the "chunk" runs
+        if len(calls) == signal_at_call:
+            os.kill(os.getpid(), signal.SIGTERM)
         return types.SimpleNamespace(update=np.asarray(state.update + n)), {}
+    return run_chunk, calls
 
+
+def _chunk_cfg(checkpoint_every):
+    return types.SimpleNamespace(train=types.SimpleNamespace(updates_per_call=10, checkpoint_every=checkpoint_every))
+
+
+def test_a_signal_checkpoints_after_the_chunk_in_flight_and_stops(capsys):
+    """SIGTERM mid-chunk: that chunk completes and is saved, no more run, the previous handler
+    comes back. A signal during a checkpoint waits for it, then stops the loop there."""
     before = signal.getsignal(signal.SIGTERM)
-    state = train.run_in_chunks(cfg, run_chunk, types.SimpleNamespace(update=0), 100,
+    run_chunk, calls = _counting_chunks(signal_at_call=2)
+    saved = []
+    state = train.run_in_chunks(_chunk_cfg(1000), run_chunk, types.SimpleNamespace(update=0), 100,
                                 save=lambda s: saved.append(int(s.update)), progress=lambda *a: "")
     assert int(state.update) == 20 and calls == [10, 10] and saved == [20]
     assert "SIGTERM: stopped at update 20 (checkpoint saved)" in capsys.readouterr().out
     assert signal.getsignal(signal.SIGTERM) is before
 
-    def run_chunk_twice_signalled(state, n):
-        os.kill(os.getpid(), signal.SIGINT)
-        os.kill(os.getpid(), signal.SIGINT)
-        return state, {}
+    def save_signalled(s):  # the signal comes during the save, which still completes
+        os.kill(os.getpid(), signal.SIGTERM)
+        saved.append(int(s.update))
+    run_chunk, calls = _counting_chunks()
+    state = train.run_in_chunks(_chunk_cfg(10), run_chunk, types.SimpleNamespace(update=0), 100, save=save_signalled)
+    assert int(state.update) == 10 and calls == [10] and saved == [20, 10]
+    assert signal.getsignal(signal.SIGTERM) is before
 
-    with pytest.raises(KeyboardInterrupt, match="second SIGINT"):
-        train.run_in_chunks(cfg, run_chunk_twice_signalled, types.SimpleNamespace(update=0), 100, save=saved.append)
-    assert saved == [20]
+
+SECOND_SIGNAL = """
+import os, signal, sys, time, types
+import numpy as np
+from a1_brax import train
+mode, marker = sys.argv[1], sys.argv[2]
+def run_chunk(state, n):
+    os.kill(os.getpid(), signal.SIGTERM)
+    if mode == "chunk":
+        os.kill(os.getpid(), signal.SIGTERM)  # the second ends the process here: no save
+    return types.SimpleNamespace(update=np.asarray(state.update + n)), {}
+def save(state):
+    os.kill(os.getpid(), signal.SIGTERM)  # mode "save": the second comes during the checkpoint
+    time.sleep(0.2)
+    open(marker, "w").write(str(int(state.update)))
+cfg = types.SimpleNamespace(train=types.SimpleNamespace(updates_per_call=10, checkpoint_every=1000))
+train.run_in_chunks(cfg, run_chunk, types.SimpleNamespace(update=0), 100, save=save)
+print("the loop returned")
+"""
+
+
+@pytest.mark.parametrize("mode, checkpointed", [("chunk", False), ("save", True)])
+def test_a_second_signal_ends_the_process_but_never_inside_a_checkpoint(tmp_path, mode, checkpointed):
+    marker = tmp_path / "checkpoint"
+    ended = subprocess.run([sys.executable, "-c", SECOND_SIGNAL, mode, str(marker)], capture_output=True,
+                           text=True, timeout=300)
+    assert ended.returncode == -signal.SIGTERM, ended.stdout + ended.stderr
+    assert "the loop returned" not in ended.stdout
+    assert marker.is_file() == checkpointed
+    if checkpointed:
+        assert marker.read_text() == "10"
 
 
 def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):

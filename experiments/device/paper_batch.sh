@@ -52,4 +52,5 @@ tail -n 2 "$OUT/$batch.log"
 rm -f "$OUT/$batch".tar.gz.part*
 since_args=(); for lane in "${!since[@]}"; do since_args+=("$lane=${since[$lane]}"); done
 bash experiments/device/pack_batch.sh "$dir" "${since_args[@]}" | split -b 15M -d - "$OUT/$batch.tar.gz.part"
+[ "${PIPESTATUS[0]}" = 0 ] || echo "pack_batch.sh failed: the tarball may lack files (see above)"
 ls -la "$OUT"
