@@ -7,6 +7,7 @@ default (set in `a1_brax/__init__.py`) when MUJOCO_GL is unset.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import jax
@@ -53,7 +54,11 @@ def write_video(frames: list[np.ndarray], path: Path, fps: float) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix.lower() == ".gif":
         imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
-    else:
+        return
+    with warnings.catch_warnings():
+        # imageio-ffmpeg starts ffmpeg with fork + exec; JAX warns on any fork, but the child
+        # execs at once and never touches JAX's threads.
+        warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
         imageio.mimsave(path, frames, fps=fps, macro_block_size=8)
 
 

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -85,6 +86,15 @@ def test_rendered_frames_are_not_blank(tiny_forward):
     _, cfg, env, policy = tiny_forward
     frames = render.render_frames(env, render.rollout_qpos(env, policy, 4), width=64, height=48, every=2)
     assert len(frames) == 2 and frames[0].shape == (48, 64, 3) and frames[0].std() > 5
+
+
+def test_mp4_is_written_without_jaxs_fork_warning(tmp_path):
+    jnp.zeros(3).block_until_ready()  # JAX's threads are up: ffmpeg's fork would warn
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        render.write_video([np.full((48, 64, 3), 40 * i, np.uint8) for i in range(5)], tmp_path / "v.mp4", fps=10)
+    assert (tmp_path / "v.mp4").stat().st_size > 0
+    assert not [w for w in caught if "os.fork()" in str(w.message)]
 
 
 def test_speed_sweep_writes_fig4(tmp_path):
