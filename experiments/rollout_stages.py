@@ -10,21 +10,17 @@ Usage: python experiments/rollout_stages.py RUN_DIR --bounds 250 500 1000 ... [-
 from __future__ import annotations
 
 import argparse
-import gzip
-import json
 import pathlib
+
+from a1_brax import logger
 
 
 def read_metrics(run_dir: pathlib.Path) -> list[dict]:
-    """The run's metrics rows, from metrics.jsonl or metrics.jsonl.gz."""
-    plain, packed = run_dir / "metrics.jsonl", run_dir / "metrics.jsonl.gz"
-    if plain.exists():
-        text = plain.read_text()
-    elif packed.exists():
-        text = gzip.decompress(packed.read_bytes()).decode()
-    else:
-        raise SystemExit(f"{run_dir}: no metrics.jsonl(.gz)")
-    return [json.loads(line) for line in text.splitlines() if line.strip()]
+    """The run's metrics rows (metrics.jsonl or .gz); a run without them ends the script, named."""
+    try:
+        return logger.read_metrics(run_dir)
+    except FileNotFoundError as err:
+        raise SystemExit(f"{run_dir}: no metrics ({err})") from None
 
 
 def stage_rows(rows: list[dict], bounds: list[int]) -> list[dict]:
