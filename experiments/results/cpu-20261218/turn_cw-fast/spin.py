@@ -3,23 +3,17 @@
 import pathlib
 import sys
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[4]))
+REPO = pathlib.Path(__file__).resolve().parents[4]
+sys.path[:0] = [str(REPO), str(REPO / "experiments")]
 from a1_brax.logger import read_metrics
-def loop_seconds(rows):  # the training loops' seconds summed over resumes (wall_time restarts at each)
-    total = previous = 0.0
-    for r in rows:
-        if r["wall_time"] < previous:
-            total += previous
-        previous = r["wall_time"]
-    return total + previous
-
+from run_stats import run_stats  # the training loops' seconds per call, the learning rate's floor share
 
 for run in sys.argv[1:]:
-    rows = read_metrics(run)
-    seconds = loop_seconds(rows)
+    rows, stats = read_metrics(run), run_stats(pathlib.Path(run))
+    seconds = sum(call["seconds"] for call in stats["calls"])  # wall_time restarts at each resume
+    floor = stats["learning_rate"]["at_floor_fraction"]
     peak = min(rows, key=lambda r: r["velocity/yaw_rate"])
     slip = min(rows, key=lambda r: r["reward/slip"])
-    floor = sum(r["ppo/learning_rate"] <= 1.0001e-5 for r in rows) / len(rows)
     above = sum(r["ppo/kl"] > 0.01 for r in rows) / len(rows)
     print(f"## {run}\n- updates {len(rows)}, env steps {rows[-1]['env_steps']:.0f}, training loop "
           f"{seconds:.0f} s, {rows[-1]['env_steps'] / seconds:.0f} steps/s")
