@@ -292,10 +292,28 @@ class Trainer:
             ppo.gamma, ppo.gae_lambda,
         )
 
+    def _batch(self, ts: TrainingState, env_state: State, rollout: Rollout) -> losses.Batch:
+        """The flat (T * n) batch of one rollout, with its advantages and value targets."""
+        advantages, targets = self._advantages(ts, env_state, rollout)
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])
+        return losses.Batch(
+            obs=flat(rollout.obs), action=flat(rollout.action), log_prob=flat(rollout.log_prob),
+            old_mean=flat(rollout.mean), advantage=flat(advantages), target_value=flat(targets))
+
     def _learn(self, ts: TrainingState, batch: losses.Batch, rng: jax.Array):
+        """`_epochs`, with its metrics averaged over the update's minibatch steps (and the
+        devices), and `ppo/learning_rate`: the LR the rule left after the last step."""
+        params, opt_state, per_step = self._epochs(ts, batch, rng)
+        metrics = self._pmean(jax.tree.map(jnp.mean, per_step))
+        metrics["ppo/learning_rate"] = learning_rate(opt_state)
+        return params, opt_state, metrics
+
+    def _epochs(self, ts: TrainingState, batch: losses.Batch, rng: jax.Array):
         """PPO epochs on this device's flat (T * n) batch, time-major; minibatches as
         `minibatch_indices` orders them, gradients, advantage statistics and KL averaged over
-        the devices."""
+        the devices. Returns the parameters, the optimiser state and the metrics of every
+        minibatch step, `(num_epochs, num_minibatches)` each: among them `ppo/kl` (the KL the
+        rule saw before the step) and `ppo/learning_rate_used` (the LR the step's update used)."""
         ppo = self.cfg.ppo
         steps = self.cfg.train.rollout_steps
         local_worlds = batch.advantage.shape[0] // steps
@@ -324,7 +342,8 @@ class Trainer:
                      "log_std": grads["log_std"] * keep}
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             params = optax.apply_updates(params, updates)
-            metrics = {**metrics, "ppo/kl": kl, "ppo/grad_norm": optax.global_norm(grads)}
+            metrics = {**metrics, "ppo/kl": kl, "ppo/learning_rate_used": lr,
+                       "ppo/grad_norm": optax.global_norm(grads)}
             return (params, opt_state), metrics
 
         def epoch(carry, key):
@@ -338,8 +357,6 @@ class Trainer:
 
         keys = jax.random.split(rng, ppo.num_epochs)
         (params, opt_state), metrics = jax.lax.scan(epoch, (ts.params, ts.opt_state), keys)
-        metrics = self._pmean(jax.tree.map(jnp.mean, metrics))
-        metrics["ppo/learning_rate"] = learning_rate(opt_state)  # the LR after the update
         return params, opt_state, metrics
 
     def _update(self, ts: TrainingState) -> tuple[TrainingState, dict]:
@@ -348,11 +365,7 @@ class Trainer:
         k_c = curriculum_factor(ts.update, self.cfg.train.num_updates, self.cfg.curriculum)
         env_state = self.env.with_curriculum(ts.env_state, k_c)
         env_state, rollout, step_metrics = self._rollout(ts.replace(env_state=env_state), k_roll)
-        advantages, targets = self._advantages(ts, env_state, rollout)
-        flat = lambda x: x.reshape((-1,) + x.shape[2:])
-        batch = losses.Batch(
-            obs=flat(rollout.obs), action=flat(rollout.action), log_prob=flat(rollout.log_prob),
-            old_mean=flat(rollout.mean), advantage=flat(advantages), target_value=flat(targets))
+        batch = self._batch(ts, env_state, rollout)
         params, opt_state, learn_metrics = self._learn(ts, batch, k_learn)
         metrics = {**learn_metrics, **self._summarize(step_metrics, rollout, k_c)}
         new_ts = ts.replace(params=params, opt_state=opt_state, env_state=env_state, rng=rng,

@@ -64,7 +64,6 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from a1_brax import load_config, make_env  # noqa: E402
-from a1_brax import losses  # noqa: E402
 from a1_brax.train import make_train, parse_overrides  # noqa: E402
 
 SECTIONS = ("raw", "ours", "brax")
@@ -207,15 +206,6 @@ def measure_raw(args, num_worlds: int) -> dict:
 
 
 # --- 2. our trainer ----------------------------------------------------------------------
-def _batch(trainer, ts, env_state, rollout):
-    """The advantages and the flat batch, as `Trainer.update` builds them."""
-    advantages, targets = trainer._advantages(ts, env_state, rollout)
-    flat = lambda x: x.reshape((-1,) + x.shape[2:])
-    return losses.Batch(
-        obs=flat(rollout.obs), action=flat(rollout.action), log_prob=flat(rollout.log_prob),
-        old_mean=flat(rollout.mean), advantage=flat(advantages), target_value=flat(targets))
-
-
 def _timed(fn, *a, repeats: int = 1):
     """(first call incl. compile, mean of `repeats` further calls, last output), seconds."""
     t0 = time.perf_counter()
@@ -273,7 +263,7 @@ def measure_ours(args, num_worlds: int) -> dict:
         c, r, (env_state, rollout, _) = _timed(roll, ts, rng, repeats=args.repeats)
         split.update(rollout_compile_plus_first_s=round(c, 2), rollout_s=round(r, 4),
                      rollout_steps_per_s=round(steps_per_update / r, 1))
-        adv = jax.jit(functools.partial(_batch, trainer))
+        adv = jax.jit(trainer._batch)
         c, a, batch = _timed(adv, ts, env_state, rollout, repeats=args.repeats)
         split.update(advantages_compile_plus_first_s=round(c, 2), advantages_s=round(a, 4))
         del rollout, env_state

@@ -64,6 +64,37 @@ def test_resume_is_exact(tiny, tmp_path):
     np.testing.assert_array_equal(straight.rng, resumed.rng)
 
 
+def test_the_lr_rule_acts_before_every_minibatch_step(tiny):
+    """`_epochs`' per-step metrics replayed through eq. (1) in plain Python: the first step's KL
+    is 0 (the policy is still the rollout's), each step's LR is the rule applied to the previous
+    one and that step's KL, the optimiser keeps the last, and `_learn` logs their mean."""
+    cfg, trainer, init, _ = tiny
+    ts = init(jax.random.PRNGKey(0))
+    k_roll, k_learn = jax.random.split(jax.random.PRNGKey(1))
+    env_state, rollout, _ = jax.jit(trainer._rollout)(ts, k_roll)
+    batch = jax.jit(trainer._batch)(ts, env_state, rollout)
+    _, opt_state, per_step = jax.jit(trainer._epochs)(ts, batch, k_learn)
+    kls = np.asarray(per_step["ppo/kl"])
+    used = np.asarray(per_step["ppo/learning_rate_used"])
+    assert kls.shape == used.shape == (cfg.ppo.num_epochs, cfg.ppo.num_minibatches)
+    assert kls[0, 0] == pytest.approx(0.0, abs=1e-7)
+    ppo = cfg.ppo
+    lr, expected = ppo.learning_rate, []
+    for kl in kls.ravel():
+        if kl > 2 * ppo.kl_target:
+            lr /= ppo.lr_factor
+        elif kl < ppo.kl_target / 2:
+            lr *= ppo.lr_factor
+        lr = min(max(lr, ppo.lr_min), ppo.lr_max)
+        expected.append(lr)
+    np.testing.assert_allclose(used.ravel(), expected, rtol=1e-6)
+    assert used.ravel()[0] == pytest.approx(2 * ppo.learning_rate, rel=1e-6)  # KL 0: doubled
+    assert float(train.learning_rate(opt_state)) == pytest.approx(expected[-1], rel=1e-6)
+    _, _, logged = jax.jit(trainer._learn)(ts, batch, k_learn)
+    assert float(logged["ppo/learning_rate_used"]) == pytest.approx(float(np.mean(used)), rel=1e-5)
+    assert float(logged["ppo/learning_rate"]) == pytest.approx(expected[-1], rel=1e-6)
+
+
 def _counting_chunks(signal_at_call=None):
     """A fake `run_chunk` that adds n to `state.update` and, on call `signal_at_call`, sends
     this process SIGTERM (as a scheduler would, while the chunk runs); and its call log."""
