@@ -130,6 +130,9 @@ class PPOConfig:
     # > 0: the critic trains with its own Adam at this fixed rate, and the KL rule sets the
     # policy's (actor, log-std) rate alone; 0: one rate for both, the paper's (docs/DESIGN.md).
     critic_learning_rate: float
+    # "carry": Adam's moments go on from update to update (the usual PPO); "reset": zeroed, with
+    # its step count, at every update's first minibatch step, the KL rule's rate kept.
+    adam_moments: str
     num_epochs: int
     num_minibatches: int
     hidden_sizes: tuple[int, ...]
@@ -225,6 +228,7 @@ ALLOWED = {
     "env.previous_joints": ("targets", "measured"),
     "curriculum.schedule": ("linear", "power", "constant"),
     "ppo.activation": ("elu", "relu", "tanh", "swish"),
+    "ppo.adam_moments": ("carry", "reset"),
     "task.kind": ("linear", "speed", "turn", "omni"),
     "task.command_obs": ("auto", "vector"),
     "task.tracking_kernel": ("linear", "gaussian"),

@@ -311,8 +311,9 @@ class Trainer:
     def _epochs(self, ts: TrainingState, batch: losses.Batch, rng: jax.Array):
         """PPO epochs on this device's flat (T * n) batch, time-major; minibatches as
         `minibatch_indices` orders them, gradients, advantage statistics and KL averaged over
-        the devices. Returns the parameters, the optimiser state and the metrics of every
-        minibatch step, `(num_epochs, num_minibatches)` each: among them `ppo/kl` (the KL the
+        the devices; from zeroed Adam moments with `ppo.adam_moments = "reset"`. Returns the
+        parameters, the optimiser state and the metrics of every minibatch step,
+        `(num_epochs, num_minibatches)` each: among them `ppo/kl` (the KL the
         rule saw before the step) and `ppo/learning_rate_used` (the LR the step's update used)."""
         ppo = self.cfg.ppo
         steps = self.cfg.train.rollout_steps
@@ -355,8 +356,11 @@ class Trainer:
             adv_var = self._pmean(jnp.mean(jnp.square(adv - adv_mean[:, None]), axis=1))
             return jax.lax.scan(minibatch_step, carry, (shaped, (adv_mean, jnp.sqrt(adv_var))))
 
+        opt_state = ts.opt_state
+        if ppo.adam_moments == "reset":  # fresh moments and step count; the rule's rate goes on
+            opt_state = _set_learning_rate(self.optimizer.init(ts.params), learning_rate(opt_state))
         keys = jax.random.split(rng, ppo.num_epochs)
-        (params, opt_state), metrics = jax.lax.scan(epoch, (ts.params, ts.opt_state), keys)
+        (params, opt_state), metrics = jax.lax.scan(epoch, (ts.params, opt_state), keys)
         return params, opt_state, metrics
 
     def _update(self, ts: TrainingState) -> tuple[TrainingState, dict]:

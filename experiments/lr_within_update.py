@@ -7,9 +7,8 @@ rate its steps used. This replays one update of a saved run, step by step.
 It restores RUN_DIR's checkpoint (the latest, or `--step`), rolls out one update at the run's
 k_c, and runs the PPO epochs (`Trainer._epochs`) on that one batch: once with the run's config,
 then once for each `--variant` (comma-separated `key=value` overrides of that config, e.g.
-`ppo.num_epochs=2,ppo.kl_target=0.02`; ones that keep the parameter and optimiser shapes), and
-with `--fresh-adam` once more with the run's config and Adam's moments and step count zeroed
-(the LR kept): does the KL's course within the update come from the moments carried over?
+`ppo.num_epochs=2,ppo.kl_target=0.02`, or `ppo.adam_moments=reset`: from zeroed Adam moments;
+ones that keep the parameter and optimiser shapes).
 For each it prints, per minibatch step, the KL the rule saw and the LR that step used, then
 the mean LR used, the LR left after the update and the KL of the updated policy to the
 rollout's over the whole batch. Markdown on stdout, and in `--out` with a JSON beside it.
@@ -30,7 +29,7 @@ from a1_brax import checkpoint, losses
 from a1_brax import networks as nets
 from a1_brax.config import with_overrides
 from a1_brax.curriculum import curriculum_factor
-from a1_brax.train import _set_learning_rate, learning_rate, make_train, parse_overrides
+from a1_brax.train import learning_rate, make_train, parse_overrides
 
 
 def parse_variant(text: str) -> dict[str, str]:
@@ -69,8 +68,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--step", type=int, default=None, help="checkpoint to restore (default: the latest)")
     parser.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]")
-    parser.add_argument("--fresh-adam", action="store_true",
-                        help="also replay with the run's config from zeroed Adam moments (same LR)")
     parser.add_argument("--seed", type=int, default=0, help="of the replayed rollout and minibatch order")
     parser.add_argument("--out", type=Path, default=None, help="Markdown file (a .json beside it)")
     args = parser.parse_args(argv)
@@ -94,10 +91,6 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.time()
         results[name] = replay(make_train(variant_cfg), ts, batch, k_learn)
         print(f"{name}: {time.time() - t0:.0f} s", flush=True)
-    if args.fresh_adam:
-        fresh = _set_learning_rate(trainer.optimizer.init(ts.params), learning_rate(ts.opt_state))
-        name = "run's config, Adam moments zeroed"
-        results[name], cfgs[name] = replay(trainer, ts.replace(opt_state=fresh), batch, k_learn), cfg
     text = markdown(args.run_dir, int(ts.update), float(k_c), float(learning_rate(ts.opt_state)), results, cfgs)
     print(text)
     if args.out is not None:

@@ -106,6 +106,8 @@ def test_bad_allowed_value_lists_allowed_values():
     assert "curriculum.schedule" in msg and "cubic" in msg
     for allowed in ("linear", "power", "constant"):
         assert allowed in msg
+    with pytest.raises(ConfigError, match=r"ppo\.adam_moments.*'carry', 'reset'"):
+        load_config("forward", {"ppo.adam_moments": "zero"})
 
 
 def test_bad_direction():

@@ -95,6 +95,27 @@ def test_the_lr_rule_acts_before_every_minibatch_step(tiny):
     assert float(logged["ppo/learning_rate"]) == pytest.approx(expected[-1], rel=1e-6)
 
 
+def test_adam_moments_reset_replays_the_update_from_a_fresh_optimiser(tiny):
+    """`ppo.adam_moments = "reset"`: the update runs as the default one would from a freshly
+    initialised optimiser holding the rule's rate; the default goes on from the carried moments."""
+    cfg, trainer, init, run = tiny
+    ts, _ = run(init(jax.random.PRNGKey(0)), 1)  # moments no longer zero
+    k_roll, k_learn = jax.random.split(jax.random.PRNGKey(2))
+    env_state, rollout, _ = jax.jit(trainer._rollout)(ts, k_roll)
+    batch = jax.jit(trainer._batch)(ts, env_state, rollout)
+    reset = train.make_train(load_config("forward", {**TINY, "ppo.adam_moments": "reset"}))
+    fresh = train._set_learning_rate(trainer.optimizer.init(ts.params), train.learning_rate(ts.opt_state))
+    got = jax.jit(reset._epochs)(ts, batch, k_learn)
+    want = jax.jit(trainer._epochs)(ts.replace(opt_state=fresh), batch, k_learn)
+    carried = jax.jit(trainer._epochs)(ts, batch, k_learn)
+    close = lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
+    jax.tree.map(close, got[0], want[0])  # parameters
+    jax.tree.map(close, got[1], want[1])  # optimiser states: moments, step counts, rate
+    close(got[2]["ppo/kl"], want[2]["ppo/kl"])
+    first = lambda out: jax.tree.leaves(out[0]["actor"])[0]
+    assert not np.allclose(first(got), first(carried))
+
+
 def _counting_chunks(signal_at_call=None):
     """A fake `run_chunk` that adds n to `state.update` and, on call `signal_at_call`, sends
     this process SIGTERM (as a scheduler would, while the chunk runs); and its call log."""
