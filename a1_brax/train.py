@@ -500,7 +500,8 @@ def _progress_line(update: int, total: int, elapsed: float, done_here: int, rate
             f"{rate / 1e3:7.1f}k steps/s | return {m['episode/return']:8.2f} | "
             f"len {m['episode/length']:7.1f} | fall {m['episode/fall_rate']:.2f} | "
             f"v {m['velocity/tracked']:+.2f} | k_c {m['curriculum/k_c']:.2f} | "
-            f"lr {m['ppo/learning_rate']:.1e} | kl {m['ppo/kl']:.4f}")
+            f"lr {m['ppo/learning_rate']:.1e} (steps' mean {m['ppo/learning_rate_used']:.1e}) | "
+            f"kl {m['ppo/kl']:.4f}")
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, str]:
