@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     for name, variant_cfg in cfgs.items():
         t0 = time.time()
-        results[name] = replay(make_train(variant_cfg), ts, batch, k_learn)
+        variant = trainer if variant_cfg is cfg else make_train(variant_cfg)  # the run's: built above
+        results[name] = replay(variant, ts, batch, k_learn)
         print(f"{name}: {time.time() - t0:.0f} s", flush=True)
     text = markdown(args.run_dir, int(ts.update), float(k_c), float(learning_rate(ts.opt_state)), results, cfgs)
     print(text)
