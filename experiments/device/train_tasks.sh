@@ -7,8 +7,9 @@
 # with the extra arguments in $ARGS_label, e.g.
 #   TASKS="omni omni+paper" ARGS_paper="--set task.paper_command_prob=1.0" PARALLEL=1 bash ...
 # A run whose directory already holds checkpoints (carried back in) is resumed, not restarted.
-# Brings back $OUT/<entry>-<profile>.tar.gz (config, metrics, policy snapshots, log; the
-# checkpoints too with KEEP_CHECKPOINTS=1, to resume in a later call) and env_speed.json.
+# Brings back $OUT/<entry>-<profile>.tar.gz (config, metrics, final policy, log; the checkpoints
+# too with KEEP_CHECKPOINTS=1, to resume in a later call), <entry>-<profile>-policies.tar.gz (the
+# snapshots of every 100th update) and env_speed.json; a "+" in an entry is "_" in these names.
 source experiments/device/setup.sh || exit 1
 budget=${BUDGET:-400}
 profile=${PROFILE:-fast}
@@ -40,8 +41,12 @@ else
   done
 fi
 for task in "${tasks[@]}"; do
+  run="$task-$profile" name="${task//+/_}-$profile"  # the device tool refuses file names with "+"
   exclude=--exclude=checkpoints; [ "${KEEP_CHECKPOINTS:-0}" = 1 ] && exclude=
-  tar czf "$OUT/$task-$profile.tar.gz" $exclude --exclude=tb -C runs/device "$task-$profile"
+  tar czf "$OUT/$name.tar.gz" $exclude --exclude=tb --exclude="$run/policies/*" -C runs/device "$run"
+  # each snapshot is 1.1 MiB and a file over 16 MiB does not come back: those of every 100th
+  # update, in a file of their own
+  (cd runs/device && tar czf "$OUT/$name-policies.tar.gz" "$run"/policies/*00.msgpack)
 done
 if [ -n "${BENCH_WORLDS:-}" ]; then
   timeout "${BENCH_SECONDS:-150}" python3 experiments/bench_env.py --task forward \
