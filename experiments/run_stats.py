@@ -1,6 +1,7 @@
 """Statistics of runs from their metrics and config: the median env steps/s and seconds an update,
 each device call's training-loop time (a resumed call restarts `wall_time` at its first chunk),
-and how the KL-adaptive learning rate behaved (the share of updates at its floor `ppo.lr_min`).
+how the KL-adaptive learning rate behaved (the share of updates at its floor `ppo.lr_min`), and
+the rollouts' tracked velocity (m/s or rad/s: its peak in magnitude, where, and at the end).
 
     python experiments/run_stats.py runs/device/paper_fs/forward_speed-s* --out stats.json
 """
@@ -18,9 +19,13 @@ from a1_brax.logger import read_metrics
 
 
 def run_stats(run_dir: Path) -> dict:
-    """Of one run (one lane): median steps/s and s an update, the calls' update ranges,
-    training-loop and first-chunk seconds, the env steps reached, and learning-rate and KL stats."""
-    records = read_metrics(run_dir)
+    """Of one run (one lane): `stats_of` its metrics, under its path."""
+    return {"run": str(run_dir), **stats_of(read_metrics(run_dir), read_config(run_dir).ppo.lr_min)}
+
+
+def stats_of(records: list[dict], lr_min: float) -> dict:
+    """Median steps/s and s an update, the calls' update ranges, training-loop and first-chunk
+    seconds, the env steps reached, learning-rate and KL stats, and the tracked velocity."""
     rate = float(np.median([r["steps_per_second"] for r in records]))
     steps_per_update = records[-1]["env_steps"] / records[-1]["update"]
     calls, first = [], records[0]
@@ -29,14 +34,17 @@ def run_stats(run_dir: Path) -> dict:
             calls.append({"updates": [first["update"], previous["update"]], "seconds": previous["wall_time"],
                           "first_chunk_seconds": first["wall_time"]})  # restore and compile included
             first = record
-    lr_min = read_config(run_dir).ppo.lr_min
     lr = np.array([r["ppo/learning_rate"] for r in records])
-    return {"run": str(run_dir), "updates": records[-1]["update"], "env_steps": records[-1]["env_steps"],
+    tracked = np.array([r["velocity/tracked"] for r in records])
+    peak = int(np.argmax(np.abs(tracked)))
+    return {"updates": records[-1]["update"], "env_steps": records[-1]["env_steps"],
             "median_steps_per_second": rate, "median_seconds_per_update": steps_per_update / rate,
             "calls": calls,
             "learning_rate": {"lr_min": lr_min, "at_floor_fraction": float(np.mean(lr <= lr_min * 1.001)),
                               "mean": float(lr.mean()), "median": float(np.median(lr))},
-            "median_kl": float(np.median([r["ppo/kl"] for r in records]))}
+            "median_kl": float(np.median([r["ppo/kl"] for r in records])),
+            "tracked_velocity": {"peak": float(tracked[peak]), "peak_update": records[peak]["update"],
+                                 "last": float(tracked[-1])}}
 
 
 def main() -> None:
