@@ -296,3 +296,10 @@ def test_with_overrides():
         with_overrides(cfg, {"env.nope": 1})
     with pytest.raises(ConfigError, match="cubic"):
         with_overrides(cfg, {"curriculum.schedule": "cubic"})
+
+
+def test_fast_long_is_the_fast_profile_with_twice_the_updates():
+    fast, long = load_config("turn_cw", profile="fast"), load_config("turn_cw", profile="fast-long")
+    assert long.train.num_updates == 2 * fast.train.num_updates == 800
+    assert dataclasses.replace(long.train, num_updates=fast.train.num_updates) == fast.train
+    assert (long.env, long.ppo, long.curriculum) == (fast.env, fast.ppo, fast.curriculum)
