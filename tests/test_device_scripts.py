@@ -229,3 +229,25 @@ def test_pack_sends_the_checkpoint_of_unfinished_lanes_and_the_new_snapshots(tmp
         "done/config.json", "done/policy.msgpack", "going/checkpoints/6/state", "going/config.json",
         "going/policy.msgpack", "lanes.json"]
     assert "going/policies/000006.msgpack" in packed(SINCE="4") and "going/policies/000004.msgpack" not in packed(SINCE="4")
+
+
+def test_pack_runs_names_files_without_plus_and_keeps_snapshots_apart(tmp_path: Path):
+    """The device tool refuses a file name with "+" and a file over 16 MiB (session 20)."""
+    run = tmp_path / "runs/device/turn_cw+n800-fast"
+    for name in ("config.json", "metrics.jsonl", "train.log", "policy.msgpack", "checkpoints/800/state",
+                 "tb/events", "policies/000050.msgpack", "policies/000100.msgpack", "policies/000800.msgpack"):
+        (run / name).parent.mkdir(parents=True, exist_ok=True)
+        (run / name).write_text(name)
+    (tmp_path / "out").mkdir()
+    script = SCRIPT.parent / "pack_runs.sh"
+    packed = subprocess.run(["bash", str(script), "fast", "turn_cw+n800"], cwd=tmp_path, capture_output=True,
+                            text=True, env={"OUT": "out", "PATH": "/usr/bin:/bin"})
+    assert packed.returncode == 0, packed.stdout + packed.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "turn_cw_n800-fast-policies.tar.gz", "turn_cw_n800-fast.tar.gz"]
+    with tarfile.open(tmp_path / "out/turn_cw_n800-fast.tar.gz") as tar:
+        files = {m.name for m in tar.getmembers() if m.isfile()}
+    assert files == {f"turn_cw+n800-fast/{n}" for n in ("config.json", "metrics.jsonl", "train.log", "policy.msgpack")}
+    with tarfile.open(tmp_path / "out/turn_cw_n800-fast-policies.tar.gz") as tar:
+        assert sorted(tar.getnames()) == ["turn_cw+n800-fast/policies/000100.msgpack",
+                                          "turn_cw+n800-fast/policies/000800.msgpack"]

@@ -40,14 +40,7 @@ else
     train_one "$task" "$left"; tail -n 3 "runs/device/$task-$profile/train.log"
   done
 fi
-for task in "${tasks[@]}"; do
-  run="$task-$profile" name="${task//+/_}-$profile"  # the device tool refuses file names with "+"
-  exclude=--exclude=checkpoints; [ "${KEEP_CHECKPOINTS:-0}" = 1 ] && exclude=
-  tar czf "$OUT/$name.tar.gz" $exclude --exclude=tb --exclude="$run/policies/*" -C runs/device "$run"
-  # each snapshot is 1.1 MiB and a file over 16 MiB does not come back: those of every 100th
-  # update, in a file of their own
-  (cd runs/device && tar czf "$OUT/$name-policies.tar.gz" "$run"/policies/*00.msgpack)
-done
+bash experiments/device/pack_runs.sh "$profile" "${tasks[@]}"
 if [ -n "${BENCH_WORLDS:-}" ]; then
   timeout "${BENCH_SECONDS:-150}" python3 experiments/bench_env.py --task forward \
     --worlds $BENCH_WORLDS --steps 200 --out "$OUT/env_speed.json" 2>&1 | grep -v "warp"
