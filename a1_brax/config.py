@@ -180,6 +180,9 @@ class TaskConfig:
     # "auto": the task's own command observation (speed: V^, omni: the 3-vector, else none);
     # "vector": the command as (V_x^, V_y^, W_z^) for any task (an omni policy on a paper task).
     command_obs: str
+    # linear and turn tasks: "capped", r_velocity = clip(v D / v^, 0, 1) (the paper), or "peaked",
+    # max(1 - |v D / v^ - 1|, 0), which pays less above v^ as well (forward_speed's shape).
+    velocity_shape: str
     paper_command_prob: float  # omni: probability that a draw is one of the five paper commands
     command_ranges: CommandRangesConfig  # omni: the other draws, uniform in these ranges
     # omni: the velocity term's kernel, "linear" (1 - |error| / max(|command|, floor), clipped at 0)
@@ -231,6 +234,7 @@ ALLOWED = {
     "ppo.adam_moments": ("carry", "reset"),
     "task.kind": ("linear", "speed", "turn", "omni"),
     "task.command_obs": ("auto", "vector"),
+    "task.velocity_shape": ("capped", "peaked"),
     "task.tracking_kernel": ("linear", "gaussian"),
     "task.tracking_combine": ("mean", "product"),
     "task.direction": (1.0, -1.0),

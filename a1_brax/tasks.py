@@ -1,6 +1,8 @@
 """The tasks as data: which velocity is rewarded, in which direction, how fast.
 
-`linear` (forward, backward): r_velocity = clip(V_x * D / V_x^, 0, 1),
+`linear` (forward, backward): r_velocity = clip(V_x * D / V_x^, 0, 1) (`velocity_shape =
+                               "capped"`, the paper), or max(1 - |V_x * D / V_x^ - 1|, 0)
+                               ("peaked", beyond the paper: less above V_x^ too; turn likewise),
                                r_transverse_rotation = k_c * (V_y^2 + W_z^2).
 `speed` (forward_speed):       r_velocity = max(1 - |V_x / V_x^ - 1|, 0), same transverse term,
                                V_x^ sampled per episode and appended to the observation.
@@ -95,11 +97,15 @@ def velocity_reward(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array, co
     if task.kind == "omni":
         return _omni_tracking(task, lin_vel[:2], ang_vel[2], command)
     desired = jnp.maximum(command, MIN_DESIRED_SPEED)
-    if task.kind == "linear":
-        return jnp.clip(lin_vel[0] * task.direction / desired, 0.0, 1.0)
     if task.kind == "speed":
-        return jnp.maximum(1.0 - jnp.abs(lin_vel[0] / desired - 1.0), 0.0)
-    return jnp.clip(ang_vel[2] * task.direction / desired, 0.0, 1.0)
+        return _peaked(lin_vel[0] / desired)
+    ratio = (lin_vel[0] if task.kind == "linear" else ang_vel[2]) * task.direction / desired
+    return _peaked(ratio) if task.velocity_shape == "peaked" else jnp.clip(ratio, 0.0, 1.0)
+
+
+def _peaked(ratio: jax.Array) -> jax.Array:
+    """max(1 - |ratio - 1|, 0): 1 at the desired velocity, 0 at rest and at twice it."""
+    return jnp.maximum(1.0 - jnp.abs(ratio - 1.0), 0.0)
 
 
 def transverse_rotation(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array,

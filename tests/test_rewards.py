@@ -303,3 +303,20 @@ def test_slip_counts_only_feet_in_contact():
     assert got == pytest.approx(fv[0] ** 2 + fv[1] ** 2 + fw[2] ** 2, rel=1e-5)
     x["foot_contact"][:] = 0.0
     assert float(rewards.slip(to_inputs({k: v[0] for k, v in x.items()}), task)) == 0.0
+
+
+@pytest.mark.parametrize("task_name", ["forward", "backward", "turn_cw", "turn_ccw"])
+def test_peaked_velocity_shape_pays_less_above_the_desired_velocity(task_name):
+    """velocity_shape = "peaked": max(1 - |v D / v^ - 1|, 0); "capped" (default) clips at 1."""
+    capped = load_config(task_name).task
+    peaked = load_config(task_name, {"task.velocity_shape": "peaked"}).task
+    assert capped.velocity_shape == "capped"
+    v_hat, d = capped.desired_speed, capped.direction
+    for ratio, want_capped, want_peaked in [(1.0, 1.0, 1.0), (0.5, 0.5, 0.5), (1.5, 1.0, 0.5),
+                                            (2.5, 1.0, 0.0), (0.0, 0.0, 0.0), (-0.5, 0.0, 0.0)]:
+        v = ratio * v_hat * d
+        lin = jnp.array([v, 0.0, 0.0]) if capped.kind == "linear" else jnp.zeros(3)
+        ang = jnp.array([0.0, 0.0, v]) if capped.kind == "turn" else jnp.zeros(3)
+        for task, want in ((capped, want_capped), (peaked, want_peaked)):
+            got = float(tasks.velocity_reward(task, lin, ang, jnp.asarray(v_hat)))
+            assert got == pytest.approx(want, abs=1e-6), (task_name, task.velocity_shape, ratio)
