@@ -394,6 +394,18 @@ def _check(cfg: Config) -> None:
                               f"got {[low, high]}")
 
 
+def _profile_layers(profile: str, seen: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+    """`configs/profiles/<profile>.toml` and the profiles it extends (`extends = "<name>"`),
+    the furthest first: each layer goes over the one before."""
+    if profile not in available_profiles():
+        raise ConfigError(f"unknown profile '{profile}'; valid profiles: {', '.join(available_profiles())}")
+    if profile in seen:
+        raise ConfigError(f"profile '{profile}' extends itself: {' -> '.join(seen + (profile,))}")
+    data = _read_toml(CONFIG_DIR / "profiles" / f"{profile}.toml")
+    parent = data.pop("extends", None)
+    return ([] if parent is None else _profile_layers(parent, seen + (profile,))) + [data]
+
+
 def load_config(
     task: str = "forward",
     overrides: Mapping[str, Any] | None = None,
@@ -404,16 +416,15 @@ def load_config(
     Args:
       task: task name, e.g. "turn_cw".
       overrides: dotted keys to values, applied last, e.g. {"env.num_worlds": 4096}.
-      profile: optional `configs/profiles/<profile>.toml` applied before the overrides.
+      profile: optional `configs/profiles/<profile>.toml` (over the profile it `extends`, if any),
+        applied before the overrides.
     """
     if task not in TASKS:
         raise ConfigError(f"unknown task '{task}'; valid tasks: {', '.join(TASKS)}")
     data = _read_toml(CONFIG_DIR / "base.toml")
     data = _merge(data, _read_toml(CONFIG_DIR / f"{task}.toml"), "")
-    if profile is not None:
-        if profile not in available_profiles():
-            raise ConfigError(f"unknown profile '{profile}'; valid profiles: {', '.join(available_profiles())}")
-        data = _merge(data, _read_toml(CONFIG_DIR / "profiles" / f"{profile}.toml"), "")
+    for layer in _profile_layers(profile) if profile is not None else []:
+        data = _merge(data, layer, "")
     data = _merge(data, _nest(overrides or {}), "")
     cfg = _build(Config, data, "")
     _check(cfg)

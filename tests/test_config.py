@@ -303,3 +303,17 @@ def test_fast_long_is_the_fast_profile_with_twice_the_updates():
     assert long.train.num_updates == 2 * fast.train.num_updates == 800
     assert dataclasses.replace(long.train, num_updates=fast.train.num_updates) == fast.train
     assert (long.env, long.ppo, long.curriculum) == (fast.env, fast.ppo, fast.curriculum)
+
+
+def test_a_profile_extending_itself_or_an_unknown_profile_is_named(tmp_path, monkeypatch):
+    import a1_brax.config as config
+
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "a.toml").write_text('extends = "b"\n')
+    (tmp_path / "profiles" / "b.toml").write_text('extends = "a"\n')
+    (tmp_path / "profiles" / "c.toml").write_text('extends = "nope"\n')
+    monkeypatch.setattr(config, "CONFIG_DIR", tmp_path)
+    with pytest.raises(ConfigError, match="a -> b -> a"):
+        config._profile_layers("a")
+    with pytest.raises(ConfigError, match="unknown profile 'nope'"):
+        config._profile_layers("c")

@@ -30,5 +30,5 @@ def test_calls_learning_rate_and_tracked_velocity():
     assert stats["learning_rate"]["at_floor_fraction"] == pytest.approx(0.5)
     assert stats["learning_rate"]["mean"] == pytest.approx(2e-5)
     assert stats["median_kl"] == pytest.approx(0.025)
-    # the peak is the largest magnitude, sign kept (turn_cw tracks a negative yaw rate)
+    # the peak is the largest magnitude, sign kept (negative: moving against the task's direction)
     assert stats["tracked_velocity"] == {"peak": -6.5, "peak_update": 2, "last": 1.1}
