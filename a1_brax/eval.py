@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import checkpoint, networks as nets, rewards, tasks
+from a1_brax import checkpoint, networks as nets, rewards, symmetry, tasks
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.env import A1Env, make_env
 
@@ -48,22 +48,29 @@ def omni_on_task(cfg: Config, task: str) -> Config:
 
 
 def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None,
-                  step: int | None = None):
+                  step: int | None = None, mirror: bool = False):
     """(cfg, env, policy, update) of a saved policy: its config (with `overrides`), the env it
     acts in, the deterministic `policy(obs, rng) -> (action, extras)` and the update it was saved
     at. `task`, if given, must be the policy's task, unless the policy is omni's (`omni_on_task`).
     With `step`, the policy comes from the run's full checkpoint of that update instead of its
-    latest `policy.msgpack`."""
+    latest `policy.msgpack`. With `mirror`, the policy's left-right mirror image
+    (symmetry.py) acts instead, in the mirror of the policy's task (turn_cw <-> turn_ccw, the
+    policy's own task section with the direction negated; the others mirror onto themselves);
+    `task`, if given, must be that one (or any, for an omni policy)."""
     if step is None:
         cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
     else:
         cfg, params, normalizer, update = checkpoint.policy_from_checkpoint(checkpoint_path, step)
-    if task is not None and task != cfg.task.name:
+    own = symmetry.mirror_task(cfg.task) if mirror and cfg.task.kind != "omni" else cfg.task
+    if task is not None and task != own.name:
         if cfg.task.kind != "omni":
             raise checkpoint.CheckpointError(
-                f"{checkpoint_path} holds a policy for task '{cfg.task.name}', not '{task}' "
-                "(only an omni policy runs on another task)")
+                f"{checkpoint_path} holds a policy for task '{cfg.task.name}', "
+                + (f"whose mirror image performs '{own.name}', " if mirror else "")
+                + f"not '{task}' (only an omni policy runs on another task)")
         cfg = omni_on_task(cfg, task)
+    else:
+        cfg = dataclasses.replace(cfg, task=own)
     cfg = with_overrides(cfg, overrides or {})
     env = make_env(cfg)
     obs_size = int(np.asarray(normalizer.mean).shape[0])
@@ -78,6 +85,8 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
     except Exception as err:
         raise checkpoint.CheckpointError(
             f"{checkpoint_path}: parameters do not fit the config's network ({err})") from err
+    if mirror:
+        policy = symmetry.mirror_policy(cfg.task, policy)
     return cfg, env, policy, update
 
 
@@ -268,6 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compare-paper", action="store_true")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override the saved config, e.g. --set env.episode_length=1000")
+    parser.add_argument("--mirror", action="store_true",
+                        help="evaluate the policy's left-right mirror image on its mirror task "
+                        "(turn_cw <-> turn_ccw; the others on their own)")
     args = parser.parse_args(argv)
     from a1_brax.train import parse_overrides
 
@@ -275,13 +287,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.task is not None and args.task not in available_tasks():
             raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
         cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, parse_overrides(args.overrides),
-                                                 args.step)
+                                                 args.step, args.mirror)
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / "eval"
     out_dir.mkdir(parents=True, exist_ok=True)
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
+    seen_as += " (the policy's mirror image)" if args.mirror else ""
     print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on {jax.devices()[0]}: "
           f"{args.episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
     rows = []
@@ -291,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
         from a1_brax import native
 
         rows.append(summarize(cfg, native.rollout_episodes(env, policy, args.episodes, args.seed), "mujoco"))
-    result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows}
+    result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows,
+              "mirrored": args.mirror}
     if args.sweep_speeds:
         if cfg.task.kind != "speed":
             print("error: --sweep-speeds needs the forward_speed task", file=sys.stderr)

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from a1_brax import checkpoint, eval as evaluation, native, networks as nets, render, tasks
+from a1_brax import checkpoint, eval as evaluation, native, networks as nets, render, symmetry, tasks
 from a1_brax.config import load_config
 from a1_brax.env import make_env
 
@@ -214,3 +214,18 @@ def test_native_mujoco_follows_the_omni_command_redraws(tiny_omni):
     first = jax.vmap(env.reset)(jax.random.split(k_reset, 2)).info["command"]
     assert not np.allclose(np.asarray(first), eps["command"])
     assert evaluation.summarize(cfg, eps, "mujoco")["tracking_error"]["vy"]["mean"] >= 0
+
+
+def test_a_mirrored_policy_runs_on_the_mirror_task(tmp_path):
+    path = _save_tiny_policy(tmp_path / "cw.msgpack", "turn_cw", {**SHORT, "task.velocity_shape": "peaked"})
+    cfg, env, policy, _ = evaluation.load_for_eval(path, None, mirror=True)
+    assert cfg.task == dataclasses.replace(load_config("turn_ccw").task, velocity_shape="peaked")
+    assert cfg.env.episode_length == 40  # the rest of the config is the policy's
+    obs = jax.random.normal(jax.random.PRNGKey(0), (3, env.observation_size))
+    _, _, plain, _ = evaluation.load_for_eval(path, "turn_cw")
+    np.testing.assert_allclose(policy(obs, jax.random.PRNGKey(0))[0], symmetry.mirror_joints(
+        plain(symmetry.mirror_observation(cfg.task, obs), jax.random.PRNGKey(0))[0]), atol=1e-6)
+    with pytest.raises(checkpoint.CheckpointError, match="whose mirror image performs 'turn_ccw', not 'turn_cw'"):
+        evaluation.load_for_eval(path, "turn_cw", mirror=True)
+    assert evaluation.main(["--checkpoint", str(path), "--mirror", "--episodes", "2", "--out", str(tmp_path / "e")]) == 0
+    assert json.loads((tmp_path / "e" / "turn_ccw.json").read_text())["mirrored"] is True

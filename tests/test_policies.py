@@ -33,3 +33,13 @@ def test_shipped_policy_walks(path, task):
     desired = np.abs(episodes["command"]) if cfg.task.kind == "speed" else abs(cfg.task.desired_speed)
     tracked = episodes["mean_tracked_velocity"] / desired
     assert np.mean(tracked) > 0.5, f"{path.stem}: tracked velocity / desired = {tracked}"
+
+
+def test_a_mirrored_turn_turns_the_other_way():
+    """The shipped turn_cw policy's mirror image (eval --mirror) turns counterclockwise."""
+    cfg, env, policy, _ = evaluation.load_for_eval(POLICY_DIR / "turn_cw.msgpack", "turn_ccw",
+                                                   {"env.episode_length": STEPS}, mirror=True)
+    assert cfg.task.direction == 1.0
+    episodes = native.rollout_episodes(env, policy, 4, seed=0)
+    assert episodes["fell"].sum() <= 1
+    assert np.mean(episodes["mean_tracked_velocity"]) > 0.5 * cfg.task.desired_speed

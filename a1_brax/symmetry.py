@@ -1,0 +1,90 @@
+"""Left-right mirror symmetry of the A1: observations, actions and tasks reflected in the
+trunk's sagittal (x-z) plane, y -> -y.
+
+The mirror swaps the right and left legs (FR <-> FL, RR <-> RL) and negates the hip
+(abduction) angles; thigh and calf angles keep their sign (the standing pose's hips are 0, so
+an action mirrors as a joint vector does). Body-frame vectors: linear velocity (v_x, -v_y, v_z);
+angular velocity, a pseudo-vector, (-w_x, w_y, -w_z); roll negates, pitch does not. So a
+clockwise turn mirrors to a counterclockwise one, and a policy for one task, wrapped by
+`mirror_policy`, acts in its mirror task (`mirror_task`).
+
+The model itself is mirror-symmetric but for the trunk's published inertia: its centre of mass
+is 4.1 mm to the left (y = +0.0041 m) and its products of inertia are not zero
+(assets/a1/a1.xml); a mirrored policy acts on the real, slightly asymmetric robot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from a1_brax import tasks
+from a1_brax.config import TaskConfig
+
+TURN_NAMES = {-1.0: "turn_cw", 1.0: "turn_ccw"}  # a turn task's name by its direction D
+
+_LEG_SWAP = np.array([1, 0, 3, 2])  # FR, FL, RR, RL -> FL, FR, RL, RR
+JOINT_PERMUTATION = (3 * _LEG_SWAP[:, None] + np.arange(3)).reshape(-1)  # (12,)
+JOINT_SIGNS = np.tile(np.array([-1.0, 1.0, 1.0], np.float32), 4)  # hip, thigh, calf
+
+
+def mirror_task(task: TaskConfig) -> TaskConfig:
+    """The task a mirrored policy of `task` performs: a turn's direction negated (and the name
+    of the configured turn of that direction), every other paper task unchanged (the mirror
+    keeps V_x; an omni policy's mirror mirrors its command, in `mirror_observation`)."""
+    if task.kind != "turn":
+        return task
+    direction = -task.direction
+    return dataclasses.replace(task, direction=direction, name=TURN_NAMES.get(direction, task.name))
+
+
+def mirror_joints(x: jnp.ndarray) -> jnp.ndarray:
+    """(..., 12) joint angles, velocities, targets or actions of the mirrored robot."""
+    return x[..., JOINT_PERMUTATION] * JOINT_SIGNS
+
+
+def _observation_parts(task: TaskConfig) -> list[tuple[int, object]]:
+    """(size, mirror of that slice) for each part of the observation (env._observation)."""
+    keep = lambda x: x
+    sign = lambda *s: (lambda x: x * jnp.asarray(s, jnp.float32))
+    parts = [
+        (1, keep),  # torso height
+        (2, sign(-1.0, 1.0)),  # roll, pitch
+        (12, mirror_joints),  # joint positions
+        (12, mirror_joints),  # joint velocities
+        (12, mirror_joints),  # previous joint targets (or positions)
+        (3, sign(1.0, -1.0, 1.0)),  # body linear velocity
+        (3, sign(-1.0, 1.0, -1.0)),  # body angular velocity
+        (4, lambda x: x[..., _LEG_SWAP]),  # foot contacts
+    ]
+    size = tasks.command_obs_size(task)
+    if size == 1:
+        parts.append((1, keep))  # the target speed V^
+    elif size == 3:
+        parts.append((3, sign(1.0, -1.0, -1.0)))  # (V_x^, V_y^, W_z^)
+    return parts
+
+
+def mirror_observation(task: TaskConfig, obs: jnp.ndarray) -> jnp.ndarray:
+    """(..., obs) the observation of the mirrored robot, for an env of task config `task`."""
+    parts, start = [], 0
+    for size, mirror in _observation_parts(task):
+        parts.append(mirror(obs[..., start:start + size]))
+        start += size
+    if start != obs.shape[-1]:
+        raise ValueError(f"observation has {obs.shape[-1]} entries, the layout of task "
+                         f"'{task.name}' has {start}")
+    return jnp.concatenate(parts, axis=-1)
+
+
+def mirror_policy(task: TaskConfig, policy):
+    """`policy(obs, rng) -> (action, extras)` of one task as a policy of its mirror task: it
+    sees the mirrored observation and its action is mirrored back. `task` is the config of the
+    env the wrapped policy acts in (its observation layout is the same as the policy's own)."""
+    def mirrored(obs, rng):
+        action, extras = policy(mirror_observation(task, obs), rng)
+        return mirror_joints(action), extras
+
+    return mirrored

@@ -1,0 +1,105 @@
+"""Mirror symmetry: the maps by hand, and the environment itself mirror-symmetric once the trunk's
+inertia is made so (the published one is not: symmetry.py)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from a1_brax import symmetry
+from a1_brax.config import load_config
+from a1_brax.env import make_env
+
+NO_NOISE = {f"env.obs_noise.{g}": 0.0 for g in ("torso_height", "roll_pitch", "joint_pos", "joint_vel",
+                                                  "lin_vel", "ang_vel")}
+
+
+def test_mirror_joints_swaps_the_sides_and_negates_the_hips():
+    x = jnp.arange(12.0) + 1.0  # FR 1-3, FL 4-6, RR 7-9, RL 10-12
+    expected = [-4, 5, 6, -1, 2, 3, -10, 11, 12, -7, 8, 9]
+    np.testing.assert_array_equal(symmetry.mirror_joints(x), expected)
+
+
+def test_mirror_observation_by_hand():
+    task = load_config("forward").task
+    obs = jnp.concatenate([
+        jnp.array([0.3, 0.1, 0.2]),  # height, roll, pitch
+        jnp.arange(36.0),  # joint positions, velocities, previous targets
+        jnp.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),  # linear, angular velocity
+        jnp.array([1.0, 0.0, 0.0, 1.0]),  # contacts FR, FL, RR, RL
+    ])
+    mirrored = np.asarray(symmetry.mirror_observation(task, obs))
+    np.testing.assert_allclose(mirrored[:3], [0.3, -0.1, 0.2])
+    np.testing.assert_allclose(mirrored[3:6], [-3.0, 4.0, 5.0])  # FR <- FL, hip negated
+    np.testing.assert_allclose(mirrored[39:45], [1.0, -2.0, 3.0, -4.0, 5.0, -6.0])
+    np.testing.assert_allclose(mirrored[45:], [0.0, 1.0, 1.0, 0.0])
+
+
+@pytest.mark.parametrize("task,size", [("forward", 49), ("forward_speed", 50), ("omni", 52)])
+def test_mirror_is_an_involution(task, size):
+    cfg = load_config(task).task
+    obs = jax.random.normal(jax.random.PRNGKey(0), (5, size))
+    once = symmetry.mirror_observation(cfg, obs)
+    assert not np.allclose(once, obs)
+    np.testing.assert_array_equal(symmetry.mirror_observation(cfg, once), obs)
+
+
+def test_omni_command_mirrors_lateral_and_yaw():
+    cfg = load_config("omni").task
+    obs = jnp.zeros(52).at[-3:].set(jnp.array([0.5, 0.2, -1.0]))
+    np.testing.assert_allclose(symmetry.mirror_observation(cfg, obs)[-3:], [0.5, -0.2, 1.0])
+
+
+def test_a_wrong_observation_size_is_named():
+    with pytest.raises(ValueError, match="observation has 50 entries, the layout of task 'forward' has 49"):
+        symmetry.mirror_observation(load_config("forward").task, jnp.zeros(50))
+
+
+def test_mirror_task_swaps_the_turns_only():
+    cw, ccw = load_config("turn_cw").task, load_config("turn_ccw").task
+    assert symmetry.mirror_task(cw) == ccw and symmetry.mirror_task(ccw) == cw
+    forward = load_config("forward").task
+    assert symmetry.mirror_task(forward) is forward
+    peaked = dataclasses.replace(cw, velocity_shape="peaked")  # the rest of the section is kept
+    assert symmetry.mirror_task(peaked) == dataclasses.replace(ccw, velocity_shape="peaked")
+
+
+def _mirror_qpos(q):  # free joint (x, y, z, quaternion w x y z), then the 12 joints
+    return jnp.concatenate([q[:1], -q[1:2], q[2:4], -q[4:5], q[5:6], -q[6:7], symmetry.mirror_joints(q[7:])])
+
+
+def _mirror_qvel(v):  # linear velocity, angular velocity (a pseudo-vector), the 12 joints
+    return jnp.concatenate([v[:1], -v[1:2], v[2:3], -v[3:4], v[4:5], -v[5:6], symmetry.mirror_joints(v[6:])])
+
+
+def test_the_env_is_mirror_symmetric_with_a_symmetric_trunk():
+    """Two worlds, the second the mirror image of the first (state and actions), stay mirror
+    images over 40 steps of random actions: the observation maps, the PD law, the contacts and
+    the reward are all mirror-symmetric. The trunk's centre of mass is moved onto the sagittal
+    plane and its principal axes onto y (published: y = 4.1 mm, axes tilted by 0.1 degrees)."""
+    cfg = load_config("forward", {"randomization.enabled": False, "env.init_joint_noise": 0.0, **NO_NOISE})
+    env = make_env(cfg)
+    model, trunk = env.robot.mjx_model, env.robot.trunk_body
+    model = model.replace(body_ipos=model.body_ipos.at[trunk, 1].set(0.0),
+                          body_iquat=model.body_iquat.at[trunk].set(jnp.array([0.5**0.5, 0.0, 0.5**0.5, 0.0])))
+    env.robot = dataclasses.replace(env.robot, mjx_model=model)
+
+    state = jax.vmap(env.reset)(jnp.stack([jax.random.PRNGKey(0)] * 2))
+    data = state.pipeline_state
+    state = state.replace(pipeline_state=data.replace(
+        qpos=data.qpos.at[1].set(_mirror_qpos(data.qpos[0])), qvel=data.qvel.at[1].set(_mirror_qvel(data.qvel[0]))))
+
+    def step(state, key):
+        action = 0.5 * jax.random.normal(key, (12,))
+        state = jax.vmap(env.step)(state, jnp.stack([action, symmetry.mirror_joints(action)]))
+        return state, (state.obs, state.metrics["reward/total"])
+
+    _, (obs, reward) = jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 40)))(state)
+    error = np.abs(symmetry.mirror_observation(cfg.task, obs[:, 0]) - obs[:, 1])
+    assert error.max() < 2e-3, f"largest mirror error {error.max()} at step, entry {np.unravel_index(error.argmax(), error.shape)}"
+    np.testing.assert_allclose(reward[:, 0], reward[:, 1], atol=1e-3)
+    # Not a trivial motion: it rolls, yaws, and the feet touch down and lift off.
+    assert np.abs(obs[:, 0, 1]).max() > 0.01 and np.abs(obs[:, 0, 44]).max() > 0.05
+    assert 0 < obs[:, 0, 45:].mean() < 1
