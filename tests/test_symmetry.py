@@ -78,7 +78,7 @@ def test_the_env_is_mirror_symmetric_with_a_symmetric_trunk():
     """Two worlds, the second the mirror image of the first (state and actions), stay mirror
     images over 40 steps of random actions: the observation maps, the PD law, the contacts and
     the reward are all mirror-symmetric. The trunk's centre of mass is moved onto the sagittal
-    plane and its principal axes onto y (published: y = 4.1 mm, axes tilted by 0.1 degrees)."""
+    plane and its principal axes onto the trunk's axes (published: y = 4.1 mm, and products of inertia)."""
     cfg = load_config("forward", {"randomization.enabled": False, "env.init_joint_noise": 0.0, **NO_NOISE})
     env = make_env(cfg)
     model, trunk = env.robot.mjx_model, env.robot.trunk_body
