@@ -43,7 +43,7 @@ def table(pairs: list[tuple[Path, Path]]) -> str:
             m, o = m_rows[engine], o_rows[engine]
             c = compare_rows(m, o)
             cells = [f"{m[n]['mean']:.4g}, {o[n]['mean']:.4g}, {c[n][0]:+.3g} ({c[n][1]:+.2f})" for n in FIGURES]
-            lines.append(f"| {mirrored_path.parent.name} ({m_task}) | {own_path.parent.name} ({o_task}) | {engine} | "
+            lines.append(f"| {mirrored_path.parent} ({m_task}) | {own_path.parent} ({o_task}) | {engine} | "
                          + " | ".join(cells) + f" | {c['falls'][0]}, {c['falls'][1]} |")
     return "\n".join(lines) + "\n"
 

@@ -41,4 +41,4 @@ def test_table_pairs_the_engines_both_files_have(tmp_path):
     mirror_compare.main([f"{tmp_path / 'm' / 'a.json'}={tmp_path / 'o' / 'b.json'}", "--out", str(out)])
     lines = out.read_text().splitlines()
     assert len(lines) == 3  # header, rule, the one engine both have
-    assert lines[2].startswith("| m (turn_ccw) | o (turn_cw) | mjx | 1, 1, +0 (+0.00)") and lines[2].endswith("| 0, 1 |")
+    assert lines[2].startswith(f"| {tmp_path / 'm'} (turn_ccw) | {tmp_path / 'o'} (turn_cw) | mjx | 1, 1, +0 (+0.00)") and lines[2].endswith("| 0, 1 |")
