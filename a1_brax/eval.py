@@ -61,7 +61,7 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
         cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
     else:
         cfg, params, normalizer, update = checkpoint.policy_from_checkpoint(checkpoint_path, step)
-    own = symmetry.mirror_task(cfg.task) if mirror and cfg.task.kind != "omni" else cfg.task
+    own = symmetry.mirror_task(cfg.task) if mirror else cfg.task
     if task is not None and task != own.name:
         if cfg.task.kind != "omni":
             raise checkpoint.CheckpointError(
@@ -208,6 +208,7 @@ def markdown_rows(rows: list[dict], compare_paper: bool) -> str:
     for r in rows:
         errors = " / ".join(f"{r['tracking_error'][axis]['mean']:.2f}" for axis in tasks.COMMAND_AXES)
         task = f"{r['task']} (3-vector command)" if r["command_obs"] == "vector" else r["task"]  # omni_on_task
+        task += " (mirror image)" if r.get("mirrored") else ""
         lines.append(f"| {task} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
                      f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {r.get('arena_exits', '-')} "
                      f"| {fmt(r['tracked_velocity'], 2)} "
@@ -269,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="evaluate the run's checkpoint of this update (default: its latest policy)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=None, help="default: <checkpoint dir>/eval")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="default: <checkpoint dir>/eval (eval-mirrored with --mirror)")
     parser.add_argument("--engine", choices=("mjx", "mujoco", "both"), default="mjx")
     parser.add_argument("--sweep-speeds", action="store_true", help="Fig. 4 (forward_speed only)")
     parser.add_argument("--video", type=Path, default=None, help="render one episode to FILE (.mp4 or .gif)")
@@ -291,7 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / "eval"
+    out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / (
+        "eval-mirrored" if args.mirror else "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
     seen_as += " (the policy's mirror image)" if args.mirror else ""
@@ -304,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
         from a1_brax import native
 
         rows.append(summarize(cfg, native.rollout_episodes(env, policy, args.episodes, args.seed), "mujoco"))
+    for row in rows:
+        row["mirrored"] = args.mirror
     result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows,
               "mirrored": args.mirror}
     if args.sweep_speeds:

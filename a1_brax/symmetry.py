@@ -9,7 +9,7 @@ clockwise turn mirrors to a counterclockwise one, and a policy for one task, wra
 `mirror_policy`, acts in its mirror task (`mirror_task`).
 
 The model itself is mirror-symmetric but for the trunk's published inertia: its centre of mass
-is 4.1 mm to the left (y = +0.0041 m) and its products of inertia are not zero
+is 4.1 mm to the left (y = +0.0041 m) and its products of inertia I_xy and I_yz are not zero
 (assets/a1/a1.xml); a mirrored policy acts on the real, slightly asymmetric robot.
 """
 
@@ -32,12 +32,18 @@ JOINT_SIGNS = np.tile(np.array([-1.0, 1.0, 1.0], np.float32), 4)  # hip, thigh, 
 
 def mirror_task(task: TaskConfig) -> TaskConfig:
     """The task a mirrored policy of `task` performs: a turn's direction negated (and the name
-    of the configured turn of that direction), every other paper task unchanged (the mirror
-    keeps V_x; an omni policy's mirror mirrors its command, in `mirror_observation`)."""
-    if task.kind != "turn":
-        return task
-    direction = -task.direction
-    return dataclasses.replace(task, direction=direction, name=TURN_NAMES.get(direction, task.name))
+    of the configured turn of that direction); omni's uniform V_y and W_z ranges mirrored (its
+    paper commands are a mirror-symmetric set); forward, backward and forward_speed unchanged
+    (the mirror keeps V_x)."""
+    if task.kind == "turn":
+        direction = -task.direction
+        return dataclasses.replace(task, direction=direction, name=TURN_NAMES.get(direction, task.name))
+    if task.kind == "omni":
+        ranges = task.command_ranges
+        flip = lambda low_high: (-low_high[1], -low_high[0])
+        return dataclasses.replace(task, command_ranges=dataclasses.replace(
+            ranges, vy=flip(ranges.vy), wz=flip(ranges.wz)))
+    return task
 
 
 def mirror_joints(x: jnp.ndarray) -> jnp.ndarray:

@@ -1,7 +1,10 @@
 """A policy's mirror image against the policy, from their `a1_brax.eval` JSON files: per pair
 and engine, the difference of the means (mirror minus own) of the discounted return, the steps
 and the tracked velocity, each also in standard errors of the difference
-(sqrt(s1^2/n1 + s2^2/n2)), and the falls.
+(sqrt(s1^2/n1 + s2^2/n2), as for independent samples), and the falls. Two evals of the same
+`--seed` share their draws of resets, frictions, motor strengths and pushes, so their episodes
+are not independent (the mirror image meets the policy's pushes, not their mirror images); the
+JSON files keep no per-episode figures to pair them by.
 
     python experiments/mirror_compare.py --out experiments/results/cpu-20261218g/mirror/compare.md \\
         MIRRORED.json=OWN.json [...]
@@ -28,7 +31,7 @@ def compare_rows(mirrored: dict, own: dict) -> dict:
         a, b = mirrored[name], own[name]
         se = (a["std"] ** 2 / mirrored["episodes"] + b["std"] ** 2 / own["episodes"]) ** 0.5
         diff = a["mean"] - b["mean"]
-        out[name] = (diff, diff / se if se > 0 else 0.0)
+        out[name] = (diff, diff / se if se > 0 else (0.0 if diff == 0 else float("inf") * diff))
     out["falls"] = (mirrored["falls"], own["falls"])
     return out
 

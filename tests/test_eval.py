@@ -227,5 +227,18 @@ def test_a_mirrored_policy_runs_on_the_mirror_task(tmp_path):
         plain(symmetry.mirror_observation(cfg.task, obs), jax.random.PRNGKey(0))[0]), atol=1e-6)
     with pytest.raises(checkpoint.CheckpointError, match="whose mirror image performs 'turn_ccw', not 'turn_cw'"):
         evaluation.load_for_eval(path, "turn_cw", mirror=True)
-    assert evaluation.main(["--checkpoint", str(path), "--mirror", "--episodes", "2", "--out", str(tmp_path / "e")]) == 0
-    assert json.loads((tmp_path / "e" / "turn_ccw.json").read_text())["mirrored"] is True
+    assert evaluation.main(["--checkpoint", str(path), "--mirror", "--episodes", "2"]) == 0
+    out = tmp_path / "eval-mirrored"  # not the policy's own eval/ folder
+    assert json.loads((out / "turn_ccw.json").read_text())["rows"][0]["mirrored"] is True
+    assert "| turn_ccw (mirror image) | mjx |" in (out / "turn_ccw.md").read_text()
+
+
+def test_forward_and_omni_mirror_onto_themselves(tiny_forward, tiny_omni):
+    cfg, _, _, _ = evaluation.load_for_eval(tiny_forward[0], "forward", mirror=True)
+    assert cfg.task == tiny_forward[1].task
+    cfg, _, policy, _ = evaluation.load_for_eval(tiny_omni, "turn_ccw", mirror=True)
+    assert cfg.task.name == "turn_ccw" and cfg.task.command_obs == "vector"  # omni_on_task, then the mirror
+    obs = jax.random.normal(jax.random.PRNGKey(1), (2, 52))
+    _, _, plain, _ = evaluation.load_for_eval(tiny_omni, "turn_ccw")
+    np.testing.assert_allclose(policy(obs, jax.random.PRNGKey(0))[0], symmetry.mirror_joints(
+        plain(symmetry.mirror_observation(cfg.task, obs), jax.random.PRNGKey(0))[0]), atol=1e-6)

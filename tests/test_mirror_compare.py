@@ -25,7 +25,9 @@ def test_difference_in_standard_errors():
     c = mirror_compare.compare_rows(mirrored, own)
     se = (30.0**2 / 100 + 40.0**2 / 25) ** 0.5  # 8.54
     assert c["discounted_return"] == pytest.approx((10.0, 10.0 / se))
-    assert c["steps"] == (0.0, 0.0)  # no spread: no standard error, reported as 0
+    assert c["steps"] == (0.0, 0.0)  # no spread and no difference
+    shifted = mirror_compare.compare_rows(_row("mjx", (1, 0), (3300.0, 0.0), (1, 0), 0), own)
+    assert shifted["steps"] == (-100.0, float("-inf"))  # no spread, a difference
     assert c["falls"] == (3, 5)
 
 

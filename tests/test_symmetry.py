@@ -66,6 +66,13 @@ def test_mirror_task_swaps_the_turns_only():
     assert symmetry.mirror_task(peaked) == dataclasses.replace(ccw, velocity_shape="peaked")
 
 
+def test_omni_mirrors_its_lateral_and_yaw_ranges():
+    omni = load_config("omni", {"task.command_ranges.vy": [-0.2, 0.5], "task.command_ranges.wz": [0.1, 1.0]}).task
+    mirrored = symmetry.mirror_task(omni)
+    assert mirrored.command_ranges.vy == (-0.5, 0.2) and mirrored.command_ranges.wz == (-1.0, -0.1)
+    assert mirrored.command_ranges.vx == omni.command_ranges.vx and symmetry.mirror_task(mirrored) == omni
+
+
 def _mirror_qpos(q):  # free joint (x, y, z, quaternion w x y z), then the 12 joints
     return jnp.concatenate([q[:1], -q[1:2], q[2:4], -q[4:5], q[5:6], -q[6:7], symmetry.mirror_joints(q[7:])])
 
@@ -75,31 +82,39 @@ def _mirror_qvel(v):  # linear velocity, angular velocity (a pseudo-vector), the
 
 
 def test_the_env_is_mirror_symmetric_with_a_symmetric_trunk():
-    """Two worlds, the second the mirror image of the first (state and actions), stay mirror
-    images over 40 steps of random actions: the observation maps, the PD law, the contacts and
-    the reward are all mirror-symmetric. The trunk's centre of mass is moved onto the sagittal
-    plane and its principal axes onto the trunk's axes (published: y = 4.1 mm, and products of inertia)."""
-    cfg = load_config("forward", {"randomization.enabled": False, "env.init_joint_noise": 0.0, **NO_NOISE})
-    env = make_env(cfg)
+    """Two worlds, the second the mirror image of the first (state and actions), the first
+    turning clockwise and the second counterclockwise, their commands observed as 3-vectors,
+    stay mirror images over 40 steps of random actions, observations (commands included) and
+    rewards alike: the observation maps, the PD law, the contacts, the reward and the turn's
+    direction are all mirror-symmetric. The trunk's centre of mass is moved onto the sagittal
+    plane and its principal axes onto the trunk's axes (published: y = 4.1 mm, and I_xy, I_yz)."""
+    overrides = {"randomization.enabled": False, "env.init_joint_noise": 0.0, "task.command_obs": "vector", **NO_NOISE}
+    cfg = load_config("turn_cw", overrides)
+    env = make_env(cfg, (cfg.task, load_config("turn_ccw", overrides).task))
     model, trunk = env.robot.mjx_model, env.robot.trunk_body
     model = model.replace(body_ipos=model.body_ipos.at[trunk, 1].set(0.0),
                           body_iquat=model.body_iquat.at[trunk].set(jnp.array([0.5**0.5, 0.0, 0.5**0.5, 0.0])))
     env.robot = dataclasses.replace(env.robot, mjx_model=model)
 
-    state = jax.vmap(env.reset)(jnp.stack([jax.random.PRNGKey(0)] * 2))
+    state = jax.vmap(env.reset)(jnp.stack([jax.random.PRNGKey(0)] * 2), jnp.arange(2))
     data = state.pipeline_state
     state = state.replace(pipeline_state=data.replace(
         qpos=data.qpos.at[1].set(_mirror_qpos(data.qpos[0])), qvel=data.qvel.at[1].set(_mirror_qvel(data.qvel[0]))))
+    np.testing.assert_allclose(symmetry.mirror_observation(cfg.task, state.obs[0])[-3:], state.obs[1][-3:])
 
     def step(state, key):
         action = 0.5 * jax.random.normal(key, (12,))
         state = jax.vmap(env.step)(state, jnp.stack([action, symmetry.mirror_joints(action)]))
-        return state, (state.obs, state.metrics["reward/total"])
+        return state, (state.obs, state.metrics["reward/total"], state.metrics["reward/velocity"])
 
-    _, (obs, reward) = jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 40)))(state)
+    run = jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 40)))
+    _, (obs, reward, velocity) = run(state)
     error = np.abs(symmetry.mirror_observation(cfg.task, obs[:, 0]) - obs[:, 1])
     assert error.max() < 2e-3, f"largest mirror error {error.max()} at step, entry {np.unravel_index(error.argmax(), error.shape)}"
     np.testing.assert_allclose(reward[:, 0], reward[:, 1], atol=1e-3)
-    # Not a trivial motion: it rolls, yaws, and the feet touch down and lift off.
+    # Not a trivial motion: it rolls, yaws, earns some velocity reward (turn_cw's for yawing
+    # clockwise, turn_ccw's for the mirror), and the feet touch down and lift off.
     assert np.abs(obs[:, 0, 1]).max() > 0.01 and np.abs(obs[:, 0, 44]).max() > 0.05
-    assert 0 < obs[:, 0, 45:].mean() < 1
+    assert np.abs(velocity[:, 0]).max() > 1e-3
+    np.testing.assert_allclose(velocity[:, 0], velocity[:, 1], atol=1e-3)
+    assert 0 < obs[:, 0, 45:49].mean() < 1
