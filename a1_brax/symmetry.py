@@ -22,6 +22,7 @@ import numpy as np
 
 from a1_brax import tasks
 from a1_brax.config import TaskConfig
+from a1_brax.env import OBS_GROUPS
 
 TURN_NAMES = {-1.0: "turn_cw", 1.0: "turn_ccw"}  # a turn task's name by its direction D
 
@@ -51,25 +52,29 @@ def mirror_joints(x: jnp.ndarray) -> jnp.ndarray:
     return x[..., JOINT_PERMUTATION] * JOINT_SIGNS
 
 
+_keep = lambda x: x
+_signs = lambda *signs: (lambda x: x * jnp.asarray(signs, jnp.float32))
+# The mirror of each group of env.OBS_GROUPS, by name.
+GROUP_MIRRORS = {
+    "torso_height": _keep,
+    "roll_pitch": _signs(-1.0, 1.0),
+    "joint_pos": mirror_joints,
+    "joint_vel": mirror_joints,
+    "previous_joints": mirror_joints,  # targets or measured angles, joint vectors both
+    "lin_vel": _signs(1.0, -1.0, 1.0),  # body frame
+    "ang_vel": _signs(-1.0, 1.0, -1.0),  # body frame, a pseudo-vector
+    "contacts": lambda x: x[..., _LEG_SWAP],
+}
+
+
 def _observation_parts(task: TaskConfig) -> list[tuple[int, object]]:
     """(size, mirror of that slice) for each part of the observation (env._observation)."""
-    keep = lambda x: x
-    sign = lambda *s: (lambda x: x * jnp.asarray(s, jnp.float32))
-    parts = [
-        (1, keep),  # torso height
-        (2, sign(-1.0, 1.0)),  # roll, pitch
-        (12, mirror_joints),  # joint positions
-        (12, mirror_joints),  # joint velocities
-        (12, mirror_joints),  # previous joint targets (or positions)
-        (3, sign(1.0, -1.0, 1.0)),  # body linear velocity
-        (3, sign(-1.0, 1.0, -1.0)),  # body angular velocity
-        (4, lambda x: x[..., _LEG_SWAP]),  # foot contacts
-    ]
+    parts = [(size, GROUP_MIRRORS[name]) for name, size in OBS_GROUPS]
     size = tasks.command_obs_size(task)
     if size == 1:
-        parts.append((1, keep))  # the target speed V^
+        parts.append((1, _keep))  # the target speed V^
     elif size == 3:
-        parts.append((3, sign(1.0, -1.0, -1.0)))  # (V_x^, V_y^, W_z^)
+        parts.append((3, _signs(1.0, -1.0, -1.0)))  # (V_x^, V_y^, W_z^)
     return parts
 
 
