@@ -309,8 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(summarize(cfg, native.rollout_episodes(env, policy, args.episodes, args.seed), "mujoco"))
     for row in rows:
         row["mirrored"] = args.mirror
-    result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows,
-              "mirrored": args.mirror}
+    result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows}
     if args.sweep_speeds:
         if cfg.task.kind != "speed":
             print("error: --sweep-speeds needs the forward_speed task", file=sys.stderr)
