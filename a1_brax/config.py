@@ -246,6 +246,14 @@ POSITIVE = (
     "train.rollout_steps", "train.updates_per_call", "train.checkpoint_every",
     "train.keep_checkpoints", "randomization.push_duration", "task.tracking_sigma_sq",
     "distill.iterations", "distill.learning_rate", "distill.num_epochs", "distill.num_minibatches",
+    "env.kp", "env.min_torso_height", "env.max_tilt", "ppo.clip_epsilon", "ppo.max_grad_norm",
+    "ppo.lr_min", "ppo.lr_max",
+    *(f"env.obs_scale.{f.name}" for f in dataclasses.fields(ObsScaleConfig)),  # divisors
+)
+NON_NEGATIVE = (
+    "env.kd", "env.init_joint_noise", "ppo.value_loss_coef", "ppo.entropy_coef",
+    "randomization.com_range", "randomization.push_force", "randomization.push_torque",
+    *(f"env.obs_noise.{f.name}" for f in dataclasses.fields(ObsNoiseConfig)),
 )
 UNIT_INTERVAL = (
     "randomization.push_force_prob", "randomization.push_torque_prob", "ppo.gamma",
@@ -358,6 +366,9 @@ def _check(cfg: Config) -> None:
     for key in POSITIVE:
         if not get(key) > 0:
             raise ConfigError(f"config key '{key}' must be > 0, got {get(key)!r}")
+    for key in NON_NEGATIVE:
+        if not get(key) >= 0:
+            raise ConfigError(f"config key '{key}' must be >= 0, got {get(key)!r}")
     for key in UNIT_INTERVAL:
         if not 0.0 <= get(key) <= 1.0:
             raise ConfigError(f"config key '{key}' must be in [0, 1], got {get(key)!r}")
@@ -370,6 +381,12 @@ def _check(cfg: Config) -> None:
     batch = env.num_worlds * cfg.train.rollout_steps
     if batch % cfg.ppo.num_minibatches:
         raise ConfigError(f"config key 'ppo.num_minibatches' ({cfg.ppo.num_minibatches}) must divide num_worlds * rollout_steps ({batch})")
+    ppo = cfg.ppo
+    if not ppo.lr_factor > 1.0:
+        raise ConfigError(f"config key 'ppo.lr_factor' must be > 1 (eq. (1) divides and multiplies by it), got {ppo.lr_factor}")
+    if not ppo.lr_min <= ppo.learning_rate <= ppo.lr_max:
+        raise ConfigError(f"config keys 'ppo.lr_min' <= 'ppo.learning_rate' <= 'ppo.lr_max' must hold, got "
+                          f"{ppo.lr_min} <= {ppo.learning_rate} <= {ppo.lr_max}")
     if cfg.task.kind == "speed" and not cfg.task.speed_range[1] > cfg.task.speed_range[0] >= 0.0:
         raise ConfigError(f"config key 'task.speed_range' must be [low, high] with 0 <= low < high, got {list(cfg.task.speed_range)}")
     if cfg.task.desired_speed <= 0.0:
@@ -384,9 +401,6 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key 'task.tracking_floor' must be [m/s, rad/s], both > 0, got {list(cfg.task.tracking_floor)}")
     if cfg.distill.teacher_iterations < 0:
         raise ConfigError(f"config key 'distill.teacher_iterations' must be >= 0, got {cfg.distill.teacher_iterations}")
-    if batch % cfg.distill.num_minibatches:
-        raise ConfigError(f"config key 'distill.num_minibatches' ({cfg.distill.num_minibatches}) must divide "
-                          f"num_worlds * rollout_steps ({batch})")
     for axis in ("vx", "vy", "wz"):
         low, high = getattr(cfg.task.command_ranges, axis)
         if not low <= high:

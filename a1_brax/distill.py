@@ -259,6 +259,10 @@ def make_distiller(cfg: Config) -> Distiller:
     if cfg.task.kind != "omni":
         raise ConfigError(f"distillation trains an omni student: task.kind must be 'omni', got {cfg.task.kind!r}")
     d = cfg.distill
+    batch = cfg.env.num_worlds * cfg.train.rollout_steps
+    if batch % d.num_minibatches:
+        raise ConfigError(f"config key 'distill.num_minibatches' ({d.num_minibatches}) must divide "
+                          f"num_worlds * rollout_steps ({batch})")
     optimizer = optax.chain(optax.clip_by_global_norm(cfg.ppo.max_grad_norm), optax.adam(d.learning_rate))
     return Distiller(cfg=cfg, env=make_env(cfg), teachers=load_teachers(cfg),
                      networks=nets.make_networks(12, cfg.ppo), optimizer=optimizer)

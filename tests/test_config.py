@@ -143,11 +143,27 @@ def test_wrong_type(key, value, words):
         ({"randomization.push_duration": 0.02}, "randomization.push_duration"),  # > ctrl_dt
         ({"ppo.num_minibatches": 7}, "ppo.num_minibatches"),  # 100 * 128 % 7 != 0
         ({"task.desired_speed": 0.0}, "task.desired_speed"),
+        ({"env.kp": -5.0}, "env.kp"),
+        ({"env.kd": -0.1}, "env.kd"),
+        ({"env.obs_scale.joint_vel": 0.0}, "env.obs_scale.joint_vel"),  # a divisor
+        ({"env.obs_noise.lin_vel": -0.05}, "env.obs_noise.lin_vel"),
+        ({"ppo.clip_epsilon": -1.0}, "ppo.clip_epsilon"),
+        ({"ppo.max_grad_norm": -1.0}, "ppo.max_grad_norm"),
+        ({"ppo.lr_factor": 1.0}, "ppo.lr_factor"),  # eq. (1) would never move the rate
+        ({"ppo.lr_min": 1.0, "ppo.lr_max": 1e-6}, "ppo.lr_min"),  # inverted bounds
+        ({"ppo.learning_rate": 0.1}, "ppo.learning_rate"),  # above lr_max (1e-2)
+        ({"randomization.push_force": -1.0}, "randomization.push_force"),
     ],
 )
 def test_value_checks(overrides, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config("forward", overrides)
+
+
+def test_a_ppo_run_is_not_held_to_the_distillation_batch():
+    # distill.num_minibatches (4) does not divide 2 x 3, which matters only to a1_brax.distill
+    cfg = load_config("forward", {"env.num_worlds": 2, "train.rollout_steps": 3, "ppo.num_minibatches": 1})
+    assert cfg.distill.num_minibatches == 4
 
 
 def test_omni_task_keys():

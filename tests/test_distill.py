@@ -104,7 +104,7 @@ def test_bad_teachers_and_configs_are_named():
     with pytest.raises(ConfigError, match="task.kind must be 'omni'"):
         distill.make_distiller(load_config("forward", {"distill.teachers": TEACHERS}))
     with pytest.raises(ConfigError, match="distill.num_minibatches"):
-        omni_cfg(**{"distill.num_minibatches": 7})
+        distill.make_distiller(omni_cfg(**{"distill.num_minibatches": 7}))
     with pytest.raises(ConfigError, match="distill.teacher_iterations"):
         omni_cfg(**{"distill.teacher_iterations": -1})
 
