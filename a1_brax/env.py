@@ -11,7 +11,8 @@ world lives in `state.info`:
   command        () desired speed V^ (m/s) or W^ (rad/s) of the episode; omni: (3,) the command
                  (V_x^, V_y^, W_z^) (m/s, m/s, rad/s), redrawn every `task.resample_every` steps
   initial_height () h0, torso height at the episode's start (m)
-  last_target    (12,) previous joint-position targets (rad)
+  last_target    (12,) the joint-position targets of the last action (rad), for inspection: the
+                 step itself needs only the new action's
   prev_joint_pos (12,) joint positions one control step ago (rad)
   prev_foot_force (4, 3) foot contact forces one control step ago (N)
   rand_*         unit variates of the world's domain randomisation (randomization.py)
@@ -129,6 +130,8 @@ class A1Env(Env):
         push = randomization.sample_push(push_rng, k_c, cfg.randomization)
 
         data = state.pipeline_state
+        # Read from the physics state, not info["prev_joint_pos"]: wrappers that swap in a reset
+        # pipeline_state (brax's AutoResetWrapper) leave info as it was.
         prev_joint_pos = data.qpos[robot.qpos_adr]
         torque = jnp.zeros(12)
         push_substeps, push_scale = randomization.push_profile(cfg.randomization, cfg.env.sim_dt)
