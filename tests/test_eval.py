@@ -70,6 +70,29 @@ def test_table3_row_is_consistent_with_the_episodes(tiny_forward):
     assert all(line.count("|") == md.splitlines()[0].count("|") for line in md.splitlines())
 
 
+def test_returns_match_a_step_by_step_loop(tiny_forward):
+    """rollout_episodes' return, discounted return and steps against the episodes stepped one
+    at a time on the host, each summed up to its first end: sum_t r_t and sum_t gamma^t r_t."""
+    _, cfg, env, policy = tiny_forward
+    num_episodes, gamma = 4, 0.9
+    eps = evaluation.rollout_episodes(env, policy, num_episodes, seed=0, gamma=gamma)
+    k_reset, _ = jax.random.split(jax.random.PRNGKey(0))
+    state = env.with_curriculum(jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes)), 1.0)
+    step = jax.jit(jax.vmap(env.step))
+    rewards, dones = [], []
+    for _ in range(cfg.env.episode_length):
+        state = step(state, policy(state.obs, jax.random.PRNGKey(0))[0])
+        rewards.append(np.asarray(state.metrics["reward/total"]))
+        dones.append(np.asarray(state.done))
+    rewards, dones = np.stack(rewards), np.stack(dones)
+    for w in range(num_episodes):
+        ends = np.flatnonzero(dones[:, w])
+        length = ends[0] + 1 if ends.size else cfg.env.episode_length
+        r = rewards[:length, w].astype(np.float64)
+        assert eps["steps"][w] == length
+        assert eps["return"][w] == pytest.approx(r.sum(), rel=1e-5, abs=1e-4)
+        assert eps["discounted_return"][w] == pytest.approx(np.sum(gamma ** np.arange(length) * r), rel=1e-5, abs=1e-4)
+
 def test_cli_writes_json_markdown_and_video(tiny_forward, tmp_path):
     path = tiny_forward[0]
     video = tmp_path / "v.gif"

@@ -319,3 +319,44 @@ def test_critic_warmup_freezes_the_policy_and_the_lr_rule():
     ts2, _ = run(ts1, 1)
     moved = jax.tree.leaves(jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), ts2.params["actor"], ts1.params["actor"]))
     assert max(moved) > 0
+
+
+def test_advantages_bootstrap_truncations_from_the_final_observation_and_not_falls(tiny):
+    """Trainer._advantages against a per-world loop written out by hand: a time-out bootstraps
+    from V(final_obs), a fall from nothing, and neither lets the next episode's advantage in."""
+    cfg, trainer, init, _ = tiny
+    ts = init(jax.random.PRNGKey(0))
+    num_steps, num_worlds, obs_dim = 4, 3, ts.env_state.obs.shape[-1]
+    keys = jax.random.split(jax.random.PRNGKey(1), 4)
+    obs = jax.random.normal(keys[0], (num_steps, num_worlds, obs_dim))
+    final_obs = jax.random.normal(keys[1], (num_steps, num_worlds, obs_dim))
+    last_obs = jax.random.normal(keys[2], (num_worlds, obs_dim))
+    reward = jax.random.uniform(keys[3], (num_steps, num_worlds))
+    # world 0 runs on; world 1 falls at t=1; world 2 times out at t=2 (and at t=3, the last step).
+    done = jnp.array([[0, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1]], jnp.float32)
+    truncation = jnp.array([[0, 0, 0], [0, 0, 0], [0, 0, 1], [0, 0, 1]], jnp.float32)
+    value_of = lambda o: np.asarray(nets.value(trainer.networks, ts.normalizer, ts.params, o))
+    zeros = jnp.zeros((num_steps, num_worlds, 12))
+    rollout = train.Rollout(
+        obs=obs, action=zeros, log_prob=zeros[..., 0], mean=zeros, reward=reward,
+        value=jnp.asarray(value_of(obs)), done=done, truncation=truncation, final_obs=final_obs,
+    )
+    advantages, targets = trainer._advantages(ts, types.SimpleNamespace(obs=last_obs), rollout)
+
+    gamma, lam = cfg.ppo.gamma, cfg.ppo.gae_lambda
+    values, final_values, last_values = value_of(obs), value_of(final_obs), value_of(last_obs)
+    expected = np.zeros((num_steps, num_worlds))
+    for w in range(num_worlds):
+        running = 0.0
+        for t in reversed(range(num_steps)):
+            if truncation[t, w]:
+                next_value, running = final_values[t, w], 0.0
+            elif done[t, w]:
+                next_value, running = 0.0, 0.0
+            else:
+                next_value = values[t + 1, w] if t + 1 < num_steps else last_values[w]
+            delta = float(reward[t, w]) + gamma * next_value - values[t, w]
+            running = delta + gamma * lam * running
+            expected[t, w] = running
+    np.testing.assert_allclose(advantages, expected, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(targets, expected + values, rtol=1e-5, atol=1e-5)
