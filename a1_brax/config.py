@@ -9,6 +9,7 @@ or value outside its allowed set raises `ConfigError` naming the key and what is
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import typing
 from pathlib import Path
@@ -238,6 +239,7 @@ ALLOWED = {
     "task.tracking_kernel": ("linear", "gaussian"),
     "task.tracking_combine": ("mean", "product"),
     "task.direction": (1.0, -1.0),
+    "task.name": TASKS,
 }
 POSITIVE = (
     "env.num_worlds", "env.episode_length", "env.ctrl_dt", "env.sim_dt", "env.solver_iterations",
@@ -321,6 +323,8 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"config key '{key}' must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"config key '{key}' must be a finite number, got {value!r}")
         return float(value)
     if hint is str:
         if not isinstance(value, str):
@@ -399,6 +403,15 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key 'task.resample_every' must be >= 0 (0: never), got {cfg.task.resample_every}")
     if not min(cfg.task.tracking_floor) > 0.0:
         raise ConfigError(f"config key 'task.tracking_floor' must be [m/s, rad/s], both > 0, got {list(cfg.task.tracking_floor)}")
+    if not all(size > 0 for size in cfg.ppo.hidden_sizes):
+        raise ConfigError(f"config key 'ppo.hidden_sizes' must be layer widths > 0, got {list(cfg.ppo.hidden_sizes)}")
+    for key in ("friction_range", "motor_strength_range"):
+        low, high = getattr(cfg.randomization, key)
+        if not 0.0 <= low <= high:
+            raise ConfigError(f"config key 'randomization.{key}' must be [low, high] with 0 <= low <= high, got {[low, high]}")
+    if cfg.train.checkpoint_every % cfg.train.updates_per_call:
+        raise ConfigError(f"config key 'train.checkpoint_every' ({cfg.train.checkpoint_every}) must be a multiple of "
+                          f"'train.updates_per_call' ({cfg.train.updates_per_call}): checkpoints are taken between chunks")
     if cfg.distill.teacher_iterations < 0:
         raise ConfigError(f"config key 'distill.teacher_iterations' must be >= 0, got {cfg.distill.teacher_iterations}")
     for axis in ("vx", "vy", "wz"):

@@ -153,6 +153,16 @@ def test_wrong_type(key, value, words):
         ({"ppo.lr_min": 1.0, "ppo.lr_max": 1e-6}, "ppo.lr_min"),  # inverted bounds
         ({"ppo.learning_rate": 0.1}, "ppo.learning_rate"),  # above lr_max (1e-2)
         ({"randomization.push_force": -1.0}, "randomization.push_force"),
+        ({"ppo.init_log_std": float("nan")}, "ppo.init_log_std"),  # NaN passes every comparison
+        ({"env.kp": float("inf")}, "env.kp"),
+        ({"task.tracking_floor": [1.0, float("nan")]}, "task.tracking_floor"),
+        ({"randomization.friction_range": [-1.0, 0.5]}, "randomization.friction_range"),
+        ({"randomization.friction_range": [1.25, 0.5]}, "randomization.friction_range"),
+        ({"randomization.motor_strength_range": [-1.0, 0.0]}, "randomization.motor_strength_range"),
+        ({"ppo.hidden_sizes": [-5, 3]}, "ppo.hidden_sizes"),
+        ({"ppo.hidden_sizes": [0]}, "ppo.hidden_sizes"),
+        ({"train.checkpoint_every": 10}, "train.checkpoint_every"),  # not a multiple of updates_per_call (50)
+        ({"task.name": "nonsense"}, "task.name"),
     ],
 )
 def test_value_checks(overrides, key):
