@@ -18,6 +18,8 @@ import dataclasses
 import json
 import math
 import os
+import shutil
+import time
 from pathlib import Path
 from typing import Any
 
@@ -90,30 +92,45 @@ class CheckpointManager:
         step = self.latest_step()
         if step is None:
             raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
+        unusable = []
         for candidate in sorted(self._manager.all_steps(), reverse=True):
             try:
-                return self.restore_step(candidate, template)
+                restored = self.restore_step(candidate, template)
             except Exception as err:  # orbax raises many kinds; all mean "unusable"
                 last_error = err
+                unusable.append(candidate)
                 print(f"warning: checkpoint {candidate} in {self.run_dir} is unusable ({type(err).__name__}); "
                       "trying an older one", flush=True)
+                continue
+            self._set_aside(unusable)  # else the resumed run cannot save those steps again
+            return restored
         raise CheckpointError(
             f"no usable checkpoint in {self.run_dir / 'checkpoints'} (corrupt, or saved with another "
             f"config: worlds, network sizes or task must match): {last_error}")
+
+    def _set_aside(self, steps) -> None:
+        """Moves the unusable checkpoints `steps` to run_dir/unusable-checkpoints/ (kept, not deleted)."""
+        for step in steps:
+            dest = self.run_dir / "unusable-checkpoints" / f"{step}-{int(time.time())}"
+            dest.parent.mkdir(exist_ok=True)
+            shutil.move(self.run_dir / "checkpoints" / str(step), dest)
+            print(f"warning: moved unusable checkpoint {step} to {dest}", flush=True)
+        if steps:
+            self._manager.reload()
 
     def restore_step(self, step: int, template):
         """The training state of checkpoint `step` in `template`'s structure. The `UNSAVED`
         leaves come from the template, whether or not the checkpoint holds them (those of
         session 6's first batch do)."""
-        last_error = None
+        first_error = None
         for item in (_to_savable(template), _to_savable(template, keep_unsaved=True)):
             try:
                 saved = self._manager.restore(step, args=ocp.args.StandardRestore(item))
             except Exception as err:  # a structure mismatch: try the other layout
-                last_error = err
+                first_error = first_error or err  # the current layout's error says what is wrong
                 continue
             return _from_savable(template, {k: v for k, v in saved.items() if k not in UNSAVED})
-        raise last_error
+        raise first_error
 
 
 # Leaves a checkpoint does not hold: a world's task index (`info["task"]`) is the run's own (0)

@@ -52,9 +52,22 @@ def truncate_metrics(run_dir: Path, update: int) -> None:
     the updates that followed its checkpoint (a run stopped between checkpoints)."""
     path = Path(run_dir) / "metrics.jsonl"
     if path.is_file():
-        lines = [line for line in path.read_text().splitlines()
-                 if line.strip() and json.loads(line)["update"] <= update]
+        lines = [line for line in path.read_text().splitlines() if line.strip()]
+        lines = [line for line, record in zip(lines, _parse_lines(lines, path)) if record["update"] <= update]
         path.write_text("".join(line + "\n" for line in lines))
+
+
+def _parse_lines(lines: list[str], path: Path) -> list[dict]:
+    """The JSON records of `lines`; a last line cut short (a run killed mid-write) is dropped."""
+    records = []
+    for i, line in enumerate(lines):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError as err:
+            if i == len(lines) - 1:
+                break
+            raise ValueError(f"{path}, line {i + 1}: not a JSON record ({err})") from err
+    return records
 
 
 def metrics_file(run_dir: Path) -> Path | None:
@@ -72,7 +85,7 @@ def read_jsonl(path: Path) -> list[dict]:
     """The records of a JSON-lines file, gzipped when its name ends in .gz."""
     path = Path(path)
     text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
-    return [json.loads(line) for line in text.splitlines() if line.strip()]
+    return _parse_lines([line for line in text.splitlines() if line.strip()], path)
 
 
 def read_metrics(run_dir: Path) -> list[dict]:

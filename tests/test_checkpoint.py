@@ -62,8 +62,15 @@ def test_interrupted_or_corrupt_save_keeps_the_previous_checkpoint(tmp_path):
     for f in (tmp_path / "checkpoints" / "3").rglob("*"):
         if f.is_file() and f.stat().st_size > 0:
             f.write_bytes(b"garbage")
-    restored = checkpoint.CheckpointManager(tmp_path).restore_latest(template)
+    manager = checkpoint.CheckpointManager(tmp_path)
+    restored = manager.restore_latest(template)
     np.testing.assert_array_equal(restored["w"], np.ones(3))
+    # It is kept aside, not deleted, and the resumed run can save step 3 again.
+    assert [p.name.split("-")[0] for p in (tmp_path / "unusable-checkpoints").iterdir()] == ["3"]
+    assert manager.latest_step() == 1
+    manager._manager.save(3, args=checkpoint.ocp.args.StandardSave(checkpoint._to_savable({"w": jnp.full(3, 2.0), "empty": jnp.zeros((0,))})))
+    manager._manager.wait_until_finished()
+    np.testing.assert_array_equal(checkpoint.CheckpointManager(tmp_path).restore_latest(template)["w"], np.full(3, 2.0))
 
 
 def test_mismatched_checkpoint_is_rejected(tmp_path):

@@ -39,3 +39,17 @@ def test_missing_or_doubled_metrics(tmp_path):
     (tmp_path / "metrics.jsonl.gz").write_bytes(gzip.compress(b""))
     with pytest.raises(ValueError, match="both metrics.jsonl and metrics.jsonl.gz"):
         read_metrics(tmp_path)
+
+
+def test_a_last_line_cut_short_is_dropped_and_a_torn_middle_line_named(tmp_path):
+    """A run killed while writing leaves half a JSON line at the end: resume and plots go on."""
+    write_run(tmp_path, 3)
+    path = tmp_path / "metrics.jsonl"
+    path.write_text(path.read_text() + '{"update": 4, "episode/ret')
+    assert [r["update"] for r in read_metrics(tmp_path)] == [1, 2, 3]
+    truncate_metrics(tmp_path, 2)
+    assert [r["update"] for r in read_metrics(tmp_path)] == [1, 2]
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0], "{torn", lines[1]]) + "\n")
+    with pytest.raises(ValueError, match="line 2: not a JSON record"):
+        read_metrics(tmp_path)
