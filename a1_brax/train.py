@@ -516,6 +516,8 @@ def parse_overrides(pairs: list[str]) -> dict[str, str]:
 
 def check_new_run(run_dir: Path, resume: bool) -> None:
     """CheckpointError if a new run (not `resume`) would start in a directory that holds one."""
+    if Path(run_dir).exists() and not Path(run_dir).is_dir():
+        raise checkpoint.CheckpointError(f"{run_dir} is a file, not a run directory: pick another --run-dir")
     if not resume and (Path(run_dir) / checkpoint.CONFIG_FILE).exists():
         raise checkpoint.CheckpointError(
             f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
@@ -605,7 +607,9 @@ def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, s
     done = lambda s: int(np.asarray(s.update).flat[0])
     update, save_seconds = done(state), 0.0
     while update < total:
-        n = min(cfg.train.updates_per_call, total - update)
+        # up to the next multiple of updates_per_call: a run resumed off that grid (it ended at
+        # a num_updates that is not a multiple) gets back onto it, and to its checkpoints
+        n = min(cfg.train.updates_per_call - update % cfg.train.updates_per_call, total - update)
         t0 = time.time()
         state, metrics = run_chunk(state, n)
         metrics = jax.device_get(metrics)
@@ -690,13 +694,28 @@ def add_run_arguments(parser: argparse.ArgumentParser, example: str) -> None:
                         help="continue the run in RUN_DIR from its latest checkpoint")
 
 
+# What a checkpoint's state or meaning is built from: a resume cannot change it.
+RESUME_FIXED = ("env.num_worlds", "ppo.hidden_sizes", "ppo.activation", "task.name", "task.kind", "task.command_obs")
+
+
 def config_and_run_dir(args: argparse.Namespace, task: str, name: str | None = None) -> tuple[Config, Path]:
     """The config and directory of a run from `add_run_arguments`' options: a resumed run's saved
     config with the --set overrides, else `load_config(task, --set, --profile)` in --run-dir or
     runs/<name>-<time> (name: the task's). Raises ConfigError / CheckpointError."""
     overrides = parse_overrides(args.overrides)
     if args.resume is not None:
-        return with_overrides(checkpoint.read_config(args.resume), overrides), args.resume
+        given = [flag for flag, value in (("--profile", args.profile), ("--run-dir", args.run_dir)) if value is not None]
+        if given:
+            raise ConfigError(f"{', '.join(given)} with --resume: a resumed run keeps its saved config and "
+                              "directory (change values with --set)")
+        saved = checkpoint.read_config(args.resume)
+        cfg = with_overrides(saved, overrides)
+        get = lambda c, key: functools.reduce(getattr, key.split("."), c)
+        for key in RESUME_FIXED:
+            if get(cfg, key) != get(saved, key):
+                raise ConfigError(f"config key '{key}' cannot change on --resume (the checkpoints hold "
+                                  f"{get(saved, key)!r}): start a new run, or warm-start one with train.init_policy")
+        return cfg, args.resume
     cfg = load_config(task, overrides, args.profile)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     return cfg, args.run_dir or Path("runs") / f"{name or cfg.task.name}-{stamp}"
@@ -704,11 +723,13 @@ def config_and_run_dir(args: argparse.Namespace, task: str, name: str | None = N
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Train the A1 on one of the paper's tasks with PPO.")
-    parser.add_argument("--task", default="forward", help=f"one of: {', '.join(available_tasks())}")
+    parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (default: forward)")
     add_run_arguments(parser, "env.num_worlds=4096")
     args = parser.parse_args(argv)
     try:
-        cfg, run_dir = config_and_run_dir(args, args.task)
+        if args.resume is not None and args.task is not None:
+            raise ConfigError("--task with --resume: a resumed run keeps its task")
+        cfg, run_dir = config_and_run_dir(args, args.task or "forward")
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -154,6 +154,16 @@ def test_a_signal_checkpoints_after_the_chunk_in_flight_and_stops(capsys):
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+
+def test_a_run_resumed_off_the_chunk_grid_gets_back_onto_it_and_its_checkpoints():
+    """A run that ended at update 25 (num_updates 25, chunks of 10) and is resumed to 95 first
+    runs 5 updates, so that its chunks end, and it checkpoints, at 30, 40, ... as a new run would."""
+    run_chunk, calls = _counting_chunks()
+    saved = []
+    train.run_in_chunks(_chunk_cfg(20), run_chunk, types.SimpleNamespace(update=25), 95,
+                        save=lambda s: saved.append(int(s.update)))
+    assert calls == [5, 10, 10, 10, 10, 10, 10, 5] and saved == [40, 60, 80, 95]
+
 SECOND_SIGNAL = """
 import os, signal, sys, time, types
 import numpy as np
@@ -203,6 +213,15 @@ def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
     assert train.main(["--task", "forward", "--set", "curriculum.schedule=cubic"]) == 2
     assert "allowed values" in capsys.readouterr().err
     assert train.main(["--resume", str(tmp_path / "nowhere")]) == 2
+    # a resume keeps its task, directory and what its checkpoints are built from
+    for extra, words in ((["--task", "backward"], "--task with --resume"),
+                         (["--profile", "fast"], "--profile with --resume"),
+                         (["--set", "env.num_worlds=16"], "'env.num_worlds' cannot change on --resume")):
+        assert train.main(["--resume", str(run_dir)] + extra) == 2
+        assert words in capsys.readouterr().err
+    (tmp_path / "afile").write_text("")
+    assert train.main(args + ["--run-dir", str(tmp_path / "afile")]) == 2
+    assert "is a file, not a run directory" in capsys.readouterr().err
     assert train.main(args + ["--run-dir", str(run_dir)]) == 2  # never trains over an existing run
     assert "--resume" in capsys.readouterr().err
     assert train.main(args + ["--run-dir", str(tmp_path / "warm"), "--set", "train.init_policy=nowhere.msgpack"]) == 2
