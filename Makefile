@@ -9,6 +9,7 @@ SET ?=
 EPISODES ?= 100
 CHECKPOINT ?= $(or $(wildcard policies/$(TASK).msgpack),$(lastword $(sort $(wildcard runs/$(TASK)-*))))
 
+ALL_TASKS := $(filter-out base,$(basename $(notdir $(wildcard configs/*.toml))))
 TASKS ?= forward backward turn_cw turn_ccw
 SEEDS ?= 0
 
@@ -38,6 +39,7 @@ distill: $(VENV)/.installed
 	$(PY) -m a1_brax.distill --profile $(or $(PROFILE),distill) $(foreach s,$(SET),--set $(s))
 
 eval: $(VENV)/.installed
+	@$(if $(filter $(TASK),$(ALL_TASKS)),,echo "unknown task '$(TASK)'; valid tasks: $(ALL_TASKS)" && exit 2)
 	@test -n "$(CHECKPOINT)" || (echo "no policy for $(TASK): train one (make train TASK=$(TASK)) or pass CHECKPOINT=..." && exit 2)
 	$(PY) -m a1_brax.eval --task $(TASK) --checkpoint $(CHECKPOINT) --episodes $(EPISODES) --compare-paper
 

@@ -261,6 +261,12 @@ def _plot_sweep(table: list[dict], out_dir: Path) -> None:
         plt.close(fig)
 
 
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got '{text}'")
+    return int(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
     parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} "
@@ -268,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", type=Path, required=True, help="run directory or policy.msgpack")
     parser.add_argument("--step", type=int, default=None,
                         help="evaluate the run's checkpoint of this update (default: its latest policy)")
-    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--episodes", type=_positive_int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None,
                         help="default: <checkpoint dir>/eval (eval-mirrored with --mirror)")
@@ -290,6 +296,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
         cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, parse_overrides(args.overrides),
                                                  args.step, args.mirror)
+        if args.sweep_speeds and cfg.task.kind != "speed":  # before the rollouts, not after
+            raise ConfigError(f"--sweep-speeds needs the forward_speed task, not '{cfg.task.name}'")
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -311,9 +319,6 @@ def main(argv: list[str] | None = None) -> int:
         row["mirrored"] = args.mirror
     result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows}
     if args.sweep_speeds:
-        if cfg.task.kind != "speed":
-            print("error: --sweep-speeds needs the forward_speed task", file=sys.stderr)
-            return 2
         result.update(speed_sweep(env, policy, max(args.episodes // len(SWEEP_SPEEDS), 1), args.seed, out_dir))
     if args.video is not None:
         from a1_brax import render

@@ -74,6 +74,9 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as err:  # none, or both plain and gzipped
         print(f"error: {err}", file=sys.stderr)
         return 2
+    if not records:
+        print(f"error: {args.run_dir} has no metrics yet (no chunk of updates has finished)", file=sys.stderr)
+        return 2
     out = learning_curves(records, args.out or args.run_dir / "curves.png", str(args.run_dir))
     print(f"wrote {out}")
     return 0

@@ -1,5 +1,6 @@
 """Evaluation: Table 3 schema, Fig. 4 sweep, videos, native MuJoCo vs MJX, bad checkpoints."""
 
+import contextlib
 import dataclasses
 import json
 import warnings
@@ -137,6 +138,14 @@ def test_bad_checkpoints_fail_clearly(tiny_forward, tmp_path, capsys):
     assert "no policy" in capsys.readouterr().err
     assert evaluation.main(["--task", "nope", "--checkpoint", str(path)]) == 2
     assert "valid tasks" in capsys.readouterr().err
+    # bad requests fail before any rollout, and write nothing
+    out = tmp_path / "out"
+    for extra, words in ((["--episodes", "0"], "must be a whole number >= 1"),
+                         (["--sweep-speeds"], "--sweep-speeds needs the forward_speed task")):
+        with pytest.raises(SystemExit) if extra[0] == "--episodes" else contextlib.nullcontext():
+            assert evaluation.main(["--task", "forward", "--checkpoint", str(path), "--out", str(out)] + extra) == 2
+        assert words in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_native_mujoco_agrees_with_mjx_over_the_first_steps():

@@ -21,6 +21,9 @@ def test_ppo_and_distillation_runs_plot(tmp_path):
 def test_cli(tmp_path, capsys):
     assert plots.main([str(tmp_path)]) == 2
     assert "no metrics.jsonl" in capsys.readouterr().err
+    (tmp_path / "metrics.jsonl").write_text("")  # a run before its first chunk has ended
+    assert plots.main([str(tmp_path)]) == 2
+    assert "no metrics yet" in capsys.readouterr().err
     (tmp_path / "metrics.jsonl").write_text(
         "\n".join(json.dumps(r) for r in records({"curriculum/k_c": 1.0, "ppo/learning_rate": 1e-4})))
     assert plots.main([str(tmp_path)]) == 0
