@@ -19,9 +19,9 @@ mkdir -p runs/device
 train_one() {  # entry seconds
   local task=${1%%+*} label= dir="runs/device/$1-$profile" extra= start
   [ "$task" != "$1" ] && label=${1#*+} && extra="ARGS_$label" && extra=${!extra}
-  start="--run-dir $dir"
+  start="--task $task --profile $profile --run-dir $dir"  # a resumed run keeps its task and profile
   [ -d "$dir/checkpoints" ] && [ -n "$(ls "$dir/checkpoints")" ] && start="--resume $dir"
-  timeout "$2" python3 -m a1_brax.train --task "$task" --profile "$profile" $start \
+  timeout "$2" python3 -m a1_brax.train $start \
     $TRAIN_ARGS $extra 2>&1 | grep --line-buffered -v "warp" >> "$dir/train.log"
 }
 
