@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import checkpoint
+from a1_brax import checkpoint, host
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.logger import MetricsLogger, truncate_metrics
 from a1_brax.train import (
@@ -179,6 +179,8 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
         (run_dir / LANES_FILE).write_text(json.dumps(lanes_doc, indent=2) + "\n")
         for lane in lanes:
             checkpoint.write_config(run_dir / lane.name, lane.cfg)
+    for lane in lanes:
+        host.record(run_dir / lane.name, int(states.update[0]))
 
     total = lanes[0].cfg.train.num_updates
     steps_per_update = lanes[0].cfg.env.num_worlds * lanes[0].cfg.train.rollout_steps

@@ -36,7 +36,7 @@ import optax
 from brax.envs.base import State
 from flax import struct
 
-from a1_brax import checkpoint, tasks
+from a1_brax import checkpoint, host, tasks
 from a1_brax import networks as nets
 from a1_brax.config import CONFIG_DIR, Config, ConfigError, TaskConfig
 from a1_brax.env import A1Env, make_env
@@ -280,6 +280,7 @@ def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bo
             print(f"resumed {run_dir} at iteration {int(ds.update)}", flush=True)
     else:
         checkpoint.write_config(run_dir, cfg)
+    host.record(run_dir, int(ds.update))
     total = cfg.distill.iterations
 
     def progress_line(update, elapsed, rate, metrics):

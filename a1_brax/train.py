@@ -39,7 +39,7 @@ from brax.envs.base import State
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from a1_brax import checkpoint, losses
+from a1_brax import checkpoint, host, losses
 from a1_brax import networks as nets
 from a1_brax.config import (
     Config, ConfigError, available_profiles, available_tasks, load_config, with_overrides)
@@ -670,6 +670,8 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
                 print(f"warm start: actor and log-std from {cfg.train.init_policy}", flush=True)
         if main_process:
             checkpoint.write_config(run_dir, cfg)
+    if main_process:
+        host.record(run_dir, int(ts.update))
     total = cfg.train.num_updates
     done_at_start = int(ts.update)
     steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps

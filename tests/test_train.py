@@ -208,6 +208,8 @@ def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
     assert [json.loads(l)["update"] for l in lines][-2:] == [5, 6]
     out = capsys.readouterr().out
     assert "resumed" in out and "steps/s" in out and "k_c" in out
+    starts = [json.loads(l)["update"] for l in (run_dir / "hosts.jsonl").read_text().splitlines()]
+    assert starts == [0, 4]  # where it ran, per start: the new run and its resume
     assert train.main(["--task", "walk_on_hands"]) == 2
     assert "valid tasks" in capsys.readouterr().err
     assert train.main(["--task", "forward", "--set", "curriculum.schedule=cubic"]) == 2

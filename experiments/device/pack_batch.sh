@@ -24,6 +24,7 @@ cd "$run_dir"
     for file in config.json metrics.jsonl policy.msgpack; do
       if [ -f "$lane/$file" ]; then echo "$lane/$file"; else echo "$lane: no $file" >&2; fi
     done
+    [ -f "$lane/hosts.jsonl" ] && echo "$lane/hosts.jsonl"  # where it ran (since session 24)
     total=$("$py" -c "import json, sys; print(json.load(open(sys.argv[1]))['train']['num_updates'])" "$lane/config.json" \
             || echo "?")
     [ "$latest" -ge "$total" ] 2>/dev/null || find "$lane/checkpoints/$latest"  # unknown total: packed

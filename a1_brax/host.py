@@ -1,0 +1,66 @@
+"""Where a run ran: package versions, the devices and the host CPU, appended to
+`run_dir/hosts.jsonl` (one JSON line per start or resume, with the update it started from).
+
+Two runs of one config compute the same numbers bit for bit only on the same install and
+host: on a CPU, XLA compiles for the host's instruction set, and session 24 measured a run's
+first update differing in the 7th digit from the same command on an earlier session's machine
+(docs/RESULTS.md, "Reproducibility across machines"). This file says what to compare.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import json
+import os
+import platform
+from pathlib import Path
+
+import jax
+
+HOSTS_FILE = "hosts.jsonl"
+PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "orbax-checkpoint", "numpy")
+# The instruction-set extensions that change what XLA's CPU backend emits.
+ISA_FLAGS = ("avx", "avx2", "fma", "avx512f", "avx512bw", "avx512dq", "avx512vl", "avx512_vnni",
+             "avx512_bf16", "avx512_fp16", "amx_bf16", "amx_tile", "asimd", "sve")
+
+
+def _version(package: str) -> str | None:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def _cpu() -> dict:
+    """Model name and ISA flags of the host CPU, from /proc/cpuinfo (empty elsewhere)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return {"model": platform.processor() or None, "isa": []}
+    fields = dict(line.split(":", 1) for line in text.splitlines() if ":" in line)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    flags = set((fields.get("flags") or fields.get("Features") or "").split())
+    return {"model": fields.get("model name") or fields.get("CPU part"),
+            "isa": [f for f in ISA_FLAGS if f in flags]}
+
+
+def describe() -> dict:
+    """Versions, devices and CPU of this process, as a JSON-ready dict."""
+    devices = jax.devices()
+    return {
+        "python": platform.python_version(),
+        "packages": {p: _version(p) for p in PACKAGES},
+        "devices": {"platform": devices[0].platform, "kind": getattr(devices[0], "device_kind", None),
+                    "count": len(devices)},
+        "cpu": _cpu() | {"cores": os.cpu_count()},
+    }
+
+
+def record(run_dir: Path, update: int) -> dict:
+    """Appends this process's description, stamped with the time and `update`, to hosts.jsonl."""
+    entry = {"update": int(update), "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+             **describe()}
+    with open(Path(run_dir) / HOSTS_FILE, "a") as f:
+        f.write(json.dumps(entry) + "\n")
+    return entry
