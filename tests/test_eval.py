@@ -75,8 +75,9 @@ def test_returns_match_a_step_by_step_loop(tiny_forward):
     """rollout_episodes' return, discounted return and steps against the episodes stepped one
     at a time on the host, each summed up to its first end: sum_t r_t and sum_t gamma^t r_t."""
     _, cfg, env, policy = tiny_forward
-    num_episodes, gamma = 4, 0.9
+    num_episodes, gamma = 6, 0.998  # test_table3_row's rollout: its compiled program is cached
     eps = evaluation.rollout_episodes(env, policy, num_episodes, seed=0, gamma=gamma)
+    assert np.any(eps["steps"] > 20)  # long enough for the discount to count (0.998^20 = 0.96)
     k_reset, _ = jax.random.split(jax.random.PRNGKey(0))
     state = env.with_curriculum(jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes)), 1.0)
     step = jax.jit(jax.vmap(env.step))
