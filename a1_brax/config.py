@@ -9,6 +9,7 @@ or value outside its allowed set raises `ConfigError` naming the key and what is
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 import typing
@@ -357,12 +358,16 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
     return cls(**kwargs)
 
 
+def value(cfg: Config, dotted: str) -> Any:
+    """The value of a dotted key, e.g. value(cfg, "ppo.gamma")."""
+    node: Any = cfg
+    for part in dotted.split("."):
+        node = getattr(node, part)
+    return node
+
+
 def _check(cfg: Config) -> None:
-    def get(dotted: str) -> Any:
-        node: Any = cfg
-        for part in dotted.split("."):
-            node = getattr(node, part)
-        return node
+    get = functools.partial(value, cfg)
 
     for key, allowed in ALLOWED.items():
         if get(key) not in allowed:

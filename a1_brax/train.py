@@ -43,6 +43,7 @@ from a1_brax import checkpoint, host, losses
 from a1_brax import networks as nets
 from a1_brax.config import (
     Config, ConfigError, available_profiles, available_tasks, load_config, with_overrides)
+from a1_brax.config import value as config_value
 from a1_brax.curriculum import curriculum_factor
 from a1_brax.env import A1Env, make_env
 from a1_brax.logger import MetricsLogger, truncate_metrics
@@ -712,11 +713,10 @@ def config_and_run_dir(args: argparse.Namespace, task: str, name: str | None = N
                               "directory (change values with --set)")
         saved = checkpoint.read_config(args.resume)
         cfg = with_overrides(saved, overrides)
-        get = lambda c, key: functools.reduce(getattr, key.split("."), c)
         for key in RESUME_FIXED:
-            if get(cfg, key) != get(saved, key):
+            if config_value(cfg, key) != config_value(saved, key):
                 raise ConfigError(f"config key '{key}' cannot change on --resume (the checkpoints hold "
-                                  f"{get(saved, key)!r}): start a new run, or warm-start one with train.init_policy")
+                                  f"{config_value(saved, key)!r}): start a new run, or warm-start one with train.init_policy")
         return cfg, args.resume
     cfg = load_config(task, overrides, args.profile)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
