@@ -37,6 +37,11 @@ _CACHE_DIR = os.environ.setdefault("A1_BRAX_TEST_JAX_CACHE", os.path.join(
 jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+# The same cache for the tests' subprocesses (the CLIs, the parallel worker, the notebook's
+# kernel): JAX reads these variables at import, so a resumed CLI run finds its first run's programs.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _CACHE_DIR)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 import mujoco  # noqa: E402
 from mujoco import mjx  # noqa: E402
 import numpy as np  # noqa: E402
