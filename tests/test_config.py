@@ -62,6 +62,14 @@ def test_every_profile_loads(profile):
     assert isinstance(cfg, Config)
 
 
+def test_fast_peaked_is_fast_with_the_peaked_velocity_term():
+    """The profile of docs/RESULTS.md's "The peaked velocity term on the GPU" runs, which were
+    `--profile fast --set task.velocity_shape=peaked`."""
+    fast = load_config("turn_ccw", profile="fast", overrides={"task.velocity_shape": "peaked"})
+    assert load_config("turn_ccw", profile="fast-peaked") == fast
+    assert load_config("turn_ccw", profile="fast").task.velocity_shape == "capped"
+
+
 def test_profile_overrides_base():
     base = load_config("forward")
     cpu = load_config("forward", profile="cpu")
