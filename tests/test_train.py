@@ -25,11 +25,24 @@ TINY = {
 
 @pytest.fixture(scope="module")
 def tiny():
+    """TINY's trainer, with `init` and `run` jitted as the CLI jits them (train.run_training):
+    states placed (committed arrays: a restored checkpoint, placed, is then one more argument of
+    the same compiled `run`), `run` donating its state. So the CLI test's first run finds its
+    programs in the compilation cache. A state passed to `run` is gone: use what it returns."""
     cfg = load_config("forward", TINY)
     trainer = train.make_train(cfg)
-    run = jax.jit(trainer.run, static_argnums=1)
-    init = jax.jit(trainer.init)
+    run = jax.jit(trainer.run, static_argnums=1, donate_argnums=0)
+    jit_init = jax.jit(trainer.init)
+    init = lambda key: trainer.place(jit_init(key))
     return cfg, trainer, init, run
+
+
+@pytest.fixture(scope="module")
+def tiny_parts(tiny):
+    """The pieces of TINY's update, each jitted once for the tests that call them directly."""
+    _, trainer, _, _ = tiny
+    return types.SimpleNamespace(rollout=jax.jit(trainer._rollout), batch=jax.jit(trainer._batch),
+                                 epochs=jax.jit(trainer._epochs), learn=jax.jit(trainer._learn))
 
 
 def test_chunks_equal_one_scan_and_metrics_are_logged(tiny):
@@ -56,7 +69,7 @@ def test_resume_is_exact(tiny, tmp_path):
     first, _ = run(init(jax.random.PRNGKey(0)), 1)
     manager = checkpoint.CheckpointManager(tmp_path, keep=2)
     manager.save(first, cfg)
-    restored = manager.restore_latest(init(jax.random.PRNGKey(123)))
+    restored = trainer.place(manager.restore_latest(init(jax.random.PRNGKey(123))))  # as the CLI resumes
     assert int(restored.update) == 1
     resumed, _ = run(restored, 1)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), straight.params, resumed.params)
@@ -64,16 +77,16 @@ def test_resume_is_exact(tiny, tmp_path):
     np.testing.assert_array_equal(straight.rng, resumed.rng)
 
 
-def test_the_lr_rule_acts_before_every_minibatch_step(tiny):
+def test_the_lr_rule_acts_before_every_minibatch_step(tiny, tiny_parts):
     """`_epochs`' per-step metrics replayed through eq. (1) in plain Python: the first step's KL
     is 0 (the policy is still the rollout's), each step's LR is the rule applied to the previous
     one and that step's KL, the optimiser keeps the last, and `_learn` logs their mean."""
     cfg, trainer, init, _ = tiny
     ts = init(jax.random.PRNGKey(0))
     k_roll, k_learn = jax.random.split(jax.random.PRNGKey(1))
-    env_state, rollout, _ = jax.jit(trainer._rollout)(ts, k_roll)
-    batch = jax.jit(trainer._batch)(ts, env_state, rollout)
-    _, opt_state, per_step = jax.jit(trainer._epochs)(ts, batch, k_learn)
+    env_state, rollout, _ = tiny_parts.rollout(ts, k_roll)
+    batch = tiny_parts.batch(ts, env_state, rollout)
+    _, opt_state, per_step = tiny_parts.epochs(ts, batch, k_learn)
     kls = np.asarray(per_step["ppo/kl"])
     used = np.asarray(per_step["ppo/learning_rate_used"])
     assert kls.shape == used.shape == (cfg.ppo.num_epochs, cfg.ppo.num_minibatches)
@@ -90,24 +103,24 @@ def test_the_lr_rule_acts_before_every_minibatch_step(tiny):
     np.testing.assert_allclose(used.ravel(), expected, rtol=1e-6)
     assert used.ravel()[0] == pytest.approx(2 * ppo.learning_rate, rel=1e-6)  # KL 0: doubled
     assert float(train.learning_rate(opt_state)) == pytest.approx(expected[-1], rel=1e-6)
-    _, _, logged = jax.jit(trainer._learn)(ts, batch, k_learn)
+    _, _, logged = tiny_parts.learn(ts, batch, k_learn)
     assert float(logged["ppo/learning_rate_used"]) == pytest.approx(float(np.mean(used)), rel=1e-5)
     assert float(logged["ppo/learning_rate"]) == pytest.approx(expected[-1], rel=1e-6)
 
 
-def test_adam_moments_reset_replays_the_update_from_a_fresh_optimiser(tiny):
+def test_adam_moments_reset_replays_the_update_from_a_fresh_optimiser(tiny, tiny_parts):
     """`ppo.adam_moments = "reset"`: the update runs as the default one would from a freshly
     initialised optimiser holding the rule's rate; the default goes on from the carried moments."""
     cfg, trainer, init, run = tiny
     ts, _ = run(init(jax.random.PRNGKey(0)), 1)  # moments no longer zero
     k_roll, k_learn = jax.random.split(jax.random.PRNGKey(2))
-    env_state, rollout, _ = jax.jit(trainer._rollout)(ts, k_roll)
-    batch = jax.jit(trainer._batch)(ts, env_state, rollout)
+    env_state, rollout, _ = tiny_parts.rollout(ts, k_roll)
+    batch = tiny_parts.batch(ts, env_state, rollout)
     reset = train.make_train(load_config("forward", {**TINY, "ppo.adam_moments": "reset"}))
     fresh = train._set_learning_rate(trainer.optimizer.init(ts.params), train.learning_rate(ts.opt_state))
     got = jax.jit(reset._epochs)(ts, batch, k_learn)
-    want = jax.jit(trainer._epochs)(ts.replace(opt_state=fresh), batch, k_learn)
-    carried = jax.jit(trainer._epochs)(ts, batch, k_learn)
+    want = tiny_parts.epochs(trainer.place(ts.replace(opt_state=fresh)), batch, k_learn)  # placed: one compile
+    carried = tiny_parts.epochs(ts, batch, k_learn)
     close = lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
     jax.tree.map(close, got[0], want[0])  # parameters
     jax.tree.map(close, got[1], want[1])  # optimiser states: moments, step counts, rate
