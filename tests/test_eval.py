@@ -35,9 +35,17 @@ def tiny_forward(tmp_path_factory):
     return path, cfg, env, policy
 
 
-def test_table3_row_is_consistent_with_the_episodes(tiny_forward):
+@pytest.fixture(scope="module")
+def forward_episodes(tiny_forward):
+    """tiny_forward's 6 episodes of seed 0 (gamma 0.998), rolled out once for the tests that
+    read them (the CLI test below runs the same program, from the compilation cache)."""
+    _, _, env, policy = tiny_forward
+    return evaluation.rollout_episodes(env, policy, 6, seed=0, gamma=0.998)
+
+
+def test_table3_row_is_consistent_with_the_episodes(tiny_forward, forward_episodes):
     _, cfg, env, policy = tiny_forward
-    eps = evaluation.rollout_episodes(env, policy, 6, seed=0)
+    eps = forward_episodes
     assert np.all(eps["steps"] <= cfg.env.episode_length) and np.all(eps["steps"] >= 1)
     # An episode that ran to the limit did not fall; a short one did.
     assert np.all((eps["steps"] < cfg.env.episode_length) == (eps["fell"] > 0))
@@ -71,15 +79,17 @@ def test_table3_row_is_consistent_with_the_episodes(tiny_forward):
     assert all(line.count("|") == md.splitlines()[0].count("|") for line in md.splitlines())
 
 
-def test_returns_match_a_step_by_step_loop(tiny_forward):
+def test_returns_match_a_step_by_step_loop(tiny_forward, forward_episodes):
     """rollout_episodes' return, discounted return and steps against the episodes stepped one
     at a time on the host, each summed up to its first end: sum_t r_t and sum_t gamma^t r_t."""
     _, cfg, env, policy = tiny_forward
-    num_episodes, gamma = 6, 0.998  # test_table3_row's rollout: its compiled program is cached
-    eps = evaluation.rollout_episodes(env, policy, num_episodes, seed=0, gamma=gamma)
+    num_episodes, gamma = 6, 0.998  # forward_episodes' seed 0 and gamma
+    eps = forward_episodes
     assert np.any(eps["steps"] > 20)  # long enough for the discount to count (0.998^20 = 0.96)
     k_reset, _ = jax.random.split(jax.random.PRNGKey(0))
     state = env.with_curriculum(jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes)), 1.0)
+    # Committed, as the step's outputs are: else the second call compiles the step again.
+    state = jax.device_put(state, jax.devices()[0])
     step = jax.jit(jax.vmap(env.step))
     rewards, dones = [], []
     for _ in range(cfg.env.episode_length):
@@ -98,18 +108,20 @@ def test_returns_match_a_step_by_step_loop(tiny_forward):
 def test_cli_writes_json_markdown_and_video(tiny_forward, tmp_path):
     path = tiny_forward[0]
     video = tmp_path / "v.gif"
-    rc = evaluation.main(["--task", "forward", "--checkpoint", str(path), "--episodes", "3", "--out", str(tmp_path),
+    # 6 episodes and a 20-step video: forward_episodes' and test_rendered_frames' programs
+    rc = evaluation.main(["--task", "forward", "--checkpoint", str(path), "--episodes", "6", "--out", str(tmp_path),
                           "--video", str(video), "--video-steps", "20", "--compare-paper"])
     assert rc == 0
     result = json.loads((tmp_path / "forward.json").read_text())
-    assert result["rows"][0]["episodes"] == 3 and result["rows"][0]["steps"]["mean"] <= 40
+    assert result["rows"][0]["episodes"] == 6 and result["rows"][0]["steps"]["mean"] <= 40
     assert (tmp_path / "forward.md").read_text().count("|") > 10
     assert video.stat().st_size > 1000
 
 
 def test_rendered_frames_are_not_blank(tiny_forward):
     _, cfg, env, policy = tiny_forward
-    frames = render.render_frames(env, render.rollout_qpos(env, policy, 4), width=64, height=48, every=2)
+    # 20 steps: the CLI test's video rollout, compiled once
+    frames = render.render_frames(env, render.rollout_qpos(env, policy, 20), width=64, height=48, every=10)
     assert len(frames) == 2 and frames[0].shape == (48, 64, 3) and frames[0].std() > 5
 
 
