@@ -1,0 +1,153 @@
+"""Where one update's time goes beyond the raw env (issue 5): its parts, each jitted and timed
+alone on one device, so that the trainer's 0.73x of the raw ceiling can be split into causes.
+
+    python experiments/update_parts.py --worlds 4096 --rollout-steps 32 --repeats 5 \
+        --out runs/update_parts.json
+
+Rollout variants, `--rollout-steps` steps of all worlds in one `lax.scan`, the policy at its
+initial parameters (the same actions bench.py's raw section draws, `exp(ppo.init_log_std)`
+around the actor's near-zero mean):
+  raw             Gaussian actions, `vmap(env.step)` (bench.py's raw section);
+  policy          actions from the actor (normalised obs, MLP, noise, log-prob), nothing kept;
+  policy_store    ... and each step's transition stacked by the scan, final_obs included;
+  policy_store_nofinal   ... the same without final_obs;
+  full            ... and the step metrics summed each step: what `Trainer._rollout` does but
+                  the critic's batched call after the scan;
+  trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
+Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
+`--precisions` (jax.default_matmul_precision: "default" is what training uses; "float32" is full
+float32 matmuls; "bfloat16" one bfloat16 pass). Each row: compile + first call, and the mean of
+`--repeats` further calls, seconds. The JSON is rewritten after every row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from a1_brax import networks as nets  # noqa: E402
+from a1_brax.train import make_train, parse_overrides  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "experiments"))
+from bench import block, card_name, config_for, git_state, memory, versions  # noqa: E402
+
+ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "trainer")
+
+
+def make_rollout(trainer, variant: str):
+    """`rollout(ts, rng)` of one variant (see the module docstring)."""
+    if variant == "trainer":
+        return trainer._rollout
+    env, networks = trainer.env, trainer.networks
+    step_fn = jax.vmap(env.step)
+    std = jnp.exp(trainer.cfg.ppo.init_log_std)
+
+    def rollout(ts, rng):
+        def one_step(env_state, key):
+            obs = env_state.obs
+            if variant == "raw":
+                action = std * jax.random.normal(key, (obs.shape[0], env.action_size))
+            else:
+                mean, log_std = nets.action_distribution(networks, ts.normalizer, ts.params, obs)
+                action = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+                log_prob = nets.gaussian_log_prob(action, mean, log_std)
+            s = step_fn(env_state, action)
+            out = {"reward_mean": s.reward.mean()}
+            if variant in ("policy_store", "policy_store_nofinal", "full"):
+                out.update(obs=obs, action=action, log_prob=log_prob, mean=mean, reward=s.reward,
+                           done=s.done, truncation=s.info["truncation"])
+                if variant != "policy_store_nofinal":
+                    out["final_obs"] = s.info["final_obs"]
+            if variant == "full":
+                out["metrics"] = jax.tree.map(jnp.sum, s.metrics)
+            if variant == "policy":
+                out["log_prob_mean"] = log_prob.mean()
+            return s, out
+
+        keys = jax.random.split(rng, trainer.cfg.train.rollout_steps)
+        return jax.lax.scan(one_step, ts.env_state, keys)
+
+    return rollout
+
+
+def timed(fn, *args, repeats: int):
+    t0 = time.perf_counter()
+    out = block(fn(*args))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        out = block(fn(*args))
+    return first, (time.perf_counter() - t0) / repeats, out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="forward")
+    p.add_argument("--worlds", type=int, default=4096)
+    p.add_argument("--rollout-steps", type=int, default=32)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--rollouts", nargs="+", default=list(ROLLOUTS), choices=ROLLOUTS)
+    p.add_argument("--precisions", nargs="+", default=["default", "float32", "bfloat16"],
+                   choices=["default", "float32", "bfloat16", "tensorfloat32"])
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    args.overrides = parse_overrides(args.overrides)
+
+    cfg = config_for(args, args.worlds)
+    trainer = make_train(cfg)
+    ts = block(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    steps = args.worlds * cfg.train.rollout_steps
+    result = {"card": card_name(), "versions": versions(), "git": git_state(), "task": args.task,
+              "worlds": args.worlds, "rollout_steps": cfg.train.rollout_steps,
+              "repeats": args.repeats, "overrides": args.overrides,
+              "num_epochs": cfg.ppo.num_epochs, "num_minibatches": cfg.ppo.num_minibatches,
+              "hidden_sizes": list(cfg.ppo.hidden_sizes), "rows": []}
+
+    def record(name, first, mean, **extra):
+        row = {"part": name, "compile_plus_first_s": round(first, 3), "s": round(mean, 5), **extra}
+        result["rows"].append(row)
+        result["memory"] = memory()
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1))
+        print(f"{name:<28} {1e3 * mean:9.2f} ms  (compile + first {first:6.1f} s) "
+              + " ".join(f"{k}={v}" for k, v in extra.items()), flush=True)
+
+    rng = jax.random.PRNGKey(1)
+    kept = None
+    for variant in args.rollouts:
+        fn = jax.jit(make_rollout(trainer, variant))
+        first, mean, out = timed(fn, ts, rng, repeats=args.repeats)
+        record(f"rollout/{variant}", first, mean, steps_per_s=round(steps / mean),
+               ms_per_step=round(1e3 * mean / cfg.train.rollout_steps, 4))
+        if variant == "trainer":
+            kept = out
+        del out, fn
+
+    if kept is None:
+        kept = block(jax.jit(trainer._rollout)(ts, rng))
+    env_state, rollout, _ = kept
+    first, mean, batch = timed(jax.jit(trainer._batch), ts, env_state, rollout, repeats=args.repeats)
+    record("batch (critic values, GAE)", first, mean)
+    for precision in args.precisions:
+        with jax.default_matmul_precision(None if precision == "default" else precision):
+            learn = jax.jit(trainer._learn)
+            first, mean, (_, _, metrics) = timed(learn, ts, batch, rng, repeats=args.repeats)
+        record(f"learn/{precision}", first, mean,
+               kl=round(float(metrics["ppo/kl"]), 6),
+               value_loss=round(float(metrics["loss/value"]), 6))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
