@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -39,7 +38,7 @@ from a1_brax import networks as nets  # noqa: E402
 from a1_brax.train import make_train, parse_overrides  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "experiments"))
-from bench import block, card_name, config_for, git_state, memory, versions  # noqa: E402
+from bench import _timed as timed, block, card_name, config_for, git_state, memory, versions  # noqa: E402
 
 ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "trainer")
 
@@ -78,16 +77,6 @@ def make_rollout(trainer, variant: str):
         return jax.lax.scan(one_step, ts.env_state, keys)
 
     return rollout
-
-
-def timed(fn, *args, repeats: int):
-    t0 = time.perf_counter()
-    out = block(fn(*args))
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        out = block(fn(*args))
-    return first, (time.perf_counter() - t0) / repeats, out
 
 
 def main(argv=None) -> int:
