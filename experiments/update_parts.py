@@ -11,12 +11,14 @@ around the actor's near-zero mean):
   policy          actions from the actor (normalised obs, MLP, noise, log-prob), nothing kept;
   policy_store    ... and each step's transition stacked by the scan, final_obs included;
   policy_store_nofinal   ... the same without final_obs;
-  full            ... and the step metrics summed each step: what `Trainer._rollout` does but
-                  the critic's batched call after the scan;
+  full            ... and the step metrics summed each step, one sum a metric: what
+                  `Trainer._rollout` does but the critic's batched call after the scan;
+  full_stacked    ... the metrics stacked into one (metrics, N) array and summed in one call;
   trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
-`--precisions` (jax.default_matmul_precision: "default" is what training uses; "float32" is full
-float32 matmuls; "bfloat16" one bfloat16 pass). Each row: compile + first call, and the mean of
+`--precisions` (jax.default_matmul_precision: "default" is what training uses, TF32 on an
+H100/H200; "float32" is full float32 matmuls. JAX's "bfloat16" names the default algorithm, not a
+bfloat16 computation: session 26's H200 gave it the same numbers and time as "default"). Each row: compile + first call, and the mean of
 `--repeats` further calls, seconds. The JSON is rewritten after every row.
 """
 
@@ -40,7 +42,7 @@ from a1_brax.train import make_train, parse_overrides  # noqa: E402
 sys.path.insert(0, str(ROOT / "experiments"))
 from bench import _timed as timed, block, card_name, config_for, git_state, memory, versions  # noqa: E402
 
-ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "trainer")
+ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked", "trainer")
 
 
 def make_rollout(trainer, variant: str):
@@ -62,13 +64,15 @@ def make_rollout(trainer, variant: str):
                 log_prob = nets.gaussian_log_prob(action, mean, log_std)
             s = step_fn(env_state, action)
             out = {"reward_mean": s.reward.mean()}
-            if variant in ("policy_store", "policy_store_nofinal", "full"):
+            if variant in ("policy_store", "policy_store_nofinal", "full", "full_stacked"):
                 out.update(obs=obs, action=action, log_prob=log_prob, mean=mean, reward=s.reward,
                            done=s.done, truncation=s.info["truncation"])
                 if variant != "policy_store_nofinal":
                     out["final_obs"] = s.info["final_obs"]
             if variant == "full":
                 out["metrics"] = jax.tree.map(jnp.sum, s.metrics)
+            if variant == "full_stacked":
+                out["metrics"] = jnp.sum(jnp.stack([s.metrics[k] for k in sorted(s.metrics)]), axis=1)
             if variant == "policy":
                 out["log_prob_mean"] = log_prob.mean()
             return s, out
@@ -86,8 +90,8 @@ def main(argv=None) -> int:
     p.add_argument("--rollout-steps", type=int, default=32)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--rollouts", nargs="+", default=list(ROLLOUTS), choices=ROLLOUTS)
-    p.add_argument("--precisions", nargs="+", default=["default", "float32", "bfloat16"],
-                   choices=["default", "float32", "bfloat16", "tensorfloat32"])
+    p.add_argument("--precisions", nargs="+", default=["default", "float32"],
+                   choices=["default", "float32", "tensorfloat32"])
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
@@ -117,8 +121,11 @@ def main(argv=None) -> int:
     for variant in args.rollouts:
         fn = jax.jit(make_rollout(trainer, variant))
         first, mean, out = timed(fn, ts, rng, repeats=args.repeats)
+        sums = out[2] if variant == "trainer" else out[1].get("metrics")
+        extra = {} if sums is None else {  # the same number for full, full_stacked and trainer
+            "metrics_total": round(float(sum(jnp.sum(x) for x in jax.tree.leaves(sums))), 3)}
         record(f"rollout/{variant}", first, mean, steps_per_s=round(steps / mean),
-               ms_per_step=round(1e3 * mean / cfg.train.rollout_steps, 4))
+               ms_per_step=round(1e3 * mean / cfg.train.rollout_steps, 4), **extra)
         if variant == "trainer":
             kept = out
         del out, fn
