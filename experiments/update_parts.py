@@ -14,6 +14,7 @@ around the actor's near-zero mean):
   full            ... and the step metrics summed each step, one sum a metric: what
                   `Trainer._rollout` does but the critic's batched call after the scan;
   full_stacked    ... the metrics stacked into one (metrics, N) array and summed in one call;
+  full_packed     ... and the transition packed into one (N, 2 obs + 2 actions + 4) array a step;
   trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
 `--precisions` (jax.default_matmul_precision: "default" is what training uses, TF32 on an
@@ -42,7 +43,7 @@ from a1_brax.train import make_train, parse_overrides  # noqa: E402
 sys.path.insert(0, str(ROOT / "experiments"))
 from bench import _timed as timed, block, card_name, config_for, git_state, memory, versions  # noqa: E402
 
-ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked", "trainer")
+ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked", "full_packed", "trainer")
 
 
 def make_rollout(trainer, variant: str):
@@ -71,7 +72,11 @@ def make_rollout(trainer, variant: str):
                     out["final_obs"] = s.info["final_obs"]
             if variant == "full":
                 out["metrics"] = jax.tree.map(jnp.sum, s.metrics)
-            if variant == "full_stacked":
+            if variant == "full_packed":
+                out["packed"] = jnp.concatenate(
+                    [obs, action, log_prob[:, None], mean, s.reward[:, None], s.done[:, None],
+                     s.info["truncation"][:, None], s.info["final_obs"]], axis=1)
+            if variant in ("full_stacked", "full_packed"):
                 out["metrics"] = jnp.sum(jnp.stack([s.metrics[k] for k in sorted(s.metrics)]), axis=1)
             if variant == "policy":
                 out["log_prob_mean"] = log_prob.mean()
