@@ -18,7 +18,8 @@ around the actor's near-zero mean):
   trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
 `--precisions` (jax.default_matmul_precision: "default" is what training uses, TF32 on an
-H100/H200; "float32" is full float32 matmuls. JAX's "bfloat16" names the default algorithm, not a
+H100/H200; "float32" is full float32 matmuls; "bf16-networks" the networks computing in bfloat16,
+flax `Dense(dtype=bfloat16)` on the same float32 parameters. JAX's "bfloat16" names the default algorithm, not a
 bfloat16 computation: session 26's H200 gave it the same numbers and time as "default"). Each row: compile + first call, and the mean of
 `--repeats` further calls, seconds. The JSON is rewritten after every row.
 """
@@ -26,10 +27,12 @@ bfloat16 computation: session 26's H200 gave it the same numbers and time as "de
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
@@ -42,6 +45,29 @@ from a1_brax.train import make_train, parse_overrides  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "experiments"))
 from bench import _timed as timed, block, card_name, config_for, git_state, memory, versions  # noqa: E402
+
+class BF16MLP(nn.Module):
+    """`networks.MLP` computing in bfloat16 (float32 parameters, the same names; float32 out)."""
+
+    hidden_sizes: tuple
+    out_size: int
+    activation: str
+
+    @nn.compact
+    def __call__(self, x):
+        act = nets.ACTIVATIONS[self.activation]
+        for size in self.hidden_sizes:
+            x = act(nn.Dense(size, dtype=jnp.bfloat16)(x))
+        return nn.Dense(self.out_size, dtype=jnp.bfloat16)(x).astype(jnp.float32)
+
+
+def with_bf16_networks(trainer):
+    """The same trainer whose actor and critic compute in bfloat16."""
+    half = lambda mlp: BF16MLP(tuple(mlp.hidden_sizes), mlp.out_size, mlp.activation)
+    networks = trainer.networks.replace(actor=half(trainer.networks.actor),
+                                        critic=half(trainer.networks.critic))
+    return dataclasses.replace(trainer, networks=networks)
+
 
 ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked", "full_packed", "trainer")
 
@@ -95,8 +121,8 @@ def main(argv=None) -> int:
     p.add_argument("--rollout-steps", type=int, default=32)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--rollouts", nargs="+", default=list(ROLLOUTS), choices=ROLLOUTS)
-    p.add_argument("--precisions", nargs="+", default=["default", "float32"],
-                   choices=["default", "float32", "tensorfloat32"])
+    p.add_argument("--precisions", nargs="+", default=["default", "float32", "bf16-networks"],
+                   choices=["default", "float32", "tensorfloat32", "bf16-networks"])
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
@@ -141,8 +167,10 @@ def main(argv=None) -> int:
     first, mean, batch = timed(jax.jit(trainer._batch), ts, env_state, rollout, repeats=args.repeats)
     record("batch (critic values, GAE)", first, mean)
     for precision in args.precisions:
-        with jax.default_matmul_precision(None if precision == "default" else precision):
-            learn = jax.jit(trainer._learn)
+        named = precision not in ("default", "bf16-networks")
+        learner = with_bf16_networks(trainer) if precision == "bf16-networks" else trainer
+        with jax.default_matmul_precision(precision if named else None):
+            learn = jax.jit(learner._learn)
             first, mean, (_, _, metrics) = timed(learn, ts, batch, rng, repeats=args.repeats)
         record(f"learn/{precision}", first, mean,
                kl=round(float(metrics["ppo/kl"]), 6),
