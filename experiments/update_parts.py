@@ -17,11 +17,12 @@ around the actor's near-zero mean):
   full_packed     ... and the transition packed into one (N, 2 obs + 2 actions + 4) array a step;
   trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
-`--precisions` (jax.default_matmul_precision: "default" is what training uses, TF32 on an
-H100/H200; "float32" is full float32 matmuls; "bf16-networks" the networks computing in bfloat16,
-flax `Dense(dtype=bfloat16)` on the same float32 parameters. JAX's "bfloat16" names the default algorithm, not a
-bfloat16 computation: session 26's H200 gave it the same numbers and time as "default"). Each row: compile + first call, and the mean of
-`--repeats` further calls, seconds. The JSON is rewritten after every row.
+`--precisions`: "default" is what training uses (TF32 on an H100/H200), "float32" and
+"tensorfloat32" are `jax.default_matmul_precision`'s, "bf16-networks" the networks computing in
+bfloat16 (flax `Dense(dtype=bfloat16)` on the same float32 parameters). JAX's own "bfloat16"
+precision names the default algorithm, not a bfloat16 computation (session 26's H200 gave it
+the default's numbers and time), so it is not offered. Each row: compile + first call, and the
+mean of `--repeats` further calls, seconds. The JSON is rewritten after every row.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from a1_brax.train import make_train, parse_overrides  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "experiments"))
 from bench import _timed as timed, block, card_name, config_for, git_state, memory, versions  # noqa: E402
+
 
 class BF16MLP(nn.Module):
     """`networks.MLP` computing in bfloat16 (float32 parameters, the same names; float32 out)."""
