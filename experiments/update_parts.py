@@ -71,7 +71,8 @@ def with_bf16_networks(trainer):
     return dataclasses.replace(trainer, networks=networks)
 
 
-ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked", "full_packed", "trainer")
+ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked",
+            "full_packed", "trainer")
 
 
 def make_rollout(trainer, variant: str):
@@ -88,9 +89,9 @@ def make_rollout(trainer, variant: str):
             if variant == "raw":
                 action = std * jax.random.normal(key, (obs.shape[0], env.action_size))
             else:
-                mean, log_std = nets.action_distribution(networks, ts.normalizer, ts.params, obs)
-                action = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
-                log_prob = nets.gaussian_log_prob(action, mean, log_std)
+                policy = nets.make_policy(networks, ts.normalizer, ts.params, deterministic=False)
+                action, extras = policy(obs, key)
+                log_prob, mean = extras["log_prob"], extras["mean"]
             s = step_fn(env_state, action)
             out = {"reward_mean": s.reward.mean()}
             if variant in ("policy_store", "policy_store_nofinal", "full", "full_stacked"):
