@@ -15,6 +15,8 @@ around the actor's near-zero mean):
                   `Trainer._rollout` does but the critic's batched call after the scan;
   full_stacked    ... the metrics stacked into one (metrics, N) array and summed in one call;
   full_packed     ... and the transition packed into one (N, 2 obs + 2 actions + 4) array a step;
+  full_carry      `full` with each metric added into a per-world (N,) sum carried by the scan
+                  (elementwise adds XLA can fuse into the step), reduced once after it;
   trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
 `--precisions`: "default" is what training uses (TF32 on an H100/H200), "float32" and
@@ -72,7 +74,7 @@ def with_bf16_networks(trainer):
 
 
 ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked",
-            "full_packed", "trainer")
+            "full_packed", "full_carry", "trainer")
 
 
 def make_rollout(trainer, variant: str):
@@ -84,7 +86,8 @@ def make_rollout(trainer, variant: str):
     std = jnp.exp(trainer.cfg.ppo.init_log_std)
 
     def rollout(ts, rng):
-        def one_step(env_state, key):
+        def one_step(carry, key):
+            env_state, metric_sums = carry
             obs = env_state.obs
             if variant == "raw":
                 action = std * jax.random.normal(key, (obs.shape[0], env.action_size))
@@ -94,7 +97,7 @@ def make_rollout(trainer, variant: str):
                 log_prob, mean = extras["log_prob"], extras["mean"]
             s = step_fn(env_state, action)
             out = {"reward_mean": s.reward.mean()}
-            if variant in ("policy_store", "policy_store_nofinal", "full", "full_stacked"):
+            if variant in ("policy_store", "policy_store_nofinal", "full", "full_stacked", "full_carry"):
                 out.update(obs=obs, action=action, log_prob=log_prob, mean=mean, reward=s.reward,
                            done=s.done, truncation=s.info["truncation"])
                 if variant != "policy_store_nofinal":
@@ -107,12 +110,18 @@ def make_rollout(trainer, variant: str):
                      s.info["truncation"][:, None], s.info["final_obs"]], axis=1)
             if variant in ("full_stacked", "full_packed"):
                 out["metrics"] = jnp.sum(jnp.stack([s.metrics[k] for k in sorted(s.metrics)]), axis=1)
+            if variant == "full_carry":
+                metric_sums = jax.tree.map(jnp.add, metric_sums, s.metrics)
             if variant == "policy":
                 out["log_prob_mean"] = log_prob.mean()
-            return s, out
+            return (s, metric_sums), out
 
         keys = jax.random.split(rng, trainer.cfg.train.rollout_steps)
-        return jax.lax.scan(one_step, ts.env_state, keys)
+        zeros = jax.tree.map(jnp.zeros_like, ts.env_state.metrics)
+        (env_state, metric_sums), out = jax.lax.scan(one_step, (ts.env_state, zeros), keys)
+        if variant == "full_carry":
+            out["metrics"] = jax.tree.map(jnp.sum, metric_sums)
+        return env_state, out
 
     return rollout
 
