@@ -255,7 +255,8 @@ class Trainer:
         local_worlds = ts.env_state.obs.shape[0]
         offset = self._world_offset(local_worlds)
 
-        def one_step(env_state, key):
+        def one_step(carry, key):
+            env_state, metric_sums = carry
             obs = env_state.obs
             # make_policy's stochastic policy, with the noise of world w drawn as row w of one
             # (all worlds, A) draw: the same actions whatever the split over devices.
@@ -271,11 +272,14 @@ class Trainer:
                 reward=next_state.reward, value=None, done=next_state.done,
                 truncation=next_state.info["truncation"], final_obs=next_state.info["final_obs"],
             )
-            metrics = jax.tree.map(jnp.sum, next_state.metrics)
-            return next_state, (transition, metrics)
+            # Each world's metrics added into its own running sums (elementwise, fused into the
+            # step) and reduced over the worlds once after the scan, not 35 reductions a step.
+            metric_sums = jax.tree.map(jnp.add, metric_sums, next_state.metrics)
+            return (next_state, metric_sums), transition
 
         keys = jax.random.split(rng, self.cfg.train.rollout_steps)
-        env_state, (rollout, metrics) = jax.lax.scan(one_step, ts.env_state, keys)
+        zeros = jax.tree.map(jnp.zeros_like, ts.env_state.metrics)
+        (env_state, metrics), rollout = jax.lax.scan(one_step, (ts.env_state, zeros), keys)
         # The critic does not act: its values of all T x N observations in one batched call
         # after the scan (the same numbers as one call a step, fewer and larger matmuls).
         rollout = rollout.replace(value=nets.value(self.networks, ts.normalizer, ts.params, rollout.obs))
