@@ -17,6 +17,9 @@ around the actor's near-zero mean):
   full_packed     ... and the transition packed into one (N, 2 obs + 2 actions + 4) array a step;
   full_carry      `full` with each metric added into a per-world (N,) sum carried by the scan
                   (elementwise adds XLA can fuse into the step), reduced once after it;
+  lean            `full_carry` storing only obs, action, reward, done, truncation and final_obs,
+                  the actor's mean and log-prob and the critic's values recomputed after the
+                  scan in one batched call each (what PPO needs, from fewer stored arrays);
   trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
 `--precisions`: "default" is what training uses (TF32 on an H100/H200), "float32" and
@@ -74,7 +77,7 @@ def with_bf16_networks(trainer):
 
 
 ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked",
-            "full_packed", "full_carry", "trainer")
+            "full_packed", "full_carry", "lean", "trainer")
 
 
 def make_rollout(trainer, variant: str):
@@ -97,6 +100,9 @@ def make_rollout(trainer, variant: str):
                 log_prob, mean = extras["log_prob"], extras["mean"]
             s = step_fn(env_state, action)
             out = {"reward_mean": s.reward.mean()}
+            if variant == "lean":
+                out.update(obs=obs, action=action, reward=s.reward, done=s.done,
+                           truncation=s.info["truncation"], final_obs=s.info["final_obs"])
             if variant in ("policy_store", "policy_store_nofinal", "full", "full_stacked", "full_carry"):
                 out.update(obs=obs, action=action, log_prob=log_prob, mean=mean, reward=s.reward,
                            done=s.done, truncation=s.info["truncation"])
@@ -110,7 +116,7 @@ def make_rollout(trainer, variant: str):
                      s.info["truncation"][:, None], s.info["final_obs"]], axis=1)
             if variant in ("full_stacked", "full_packed"):
                 out["metrics"] = jnp.sum(jnp.stack([s.metrics[k] for k in sorted(s.metrics)]), axis=1)
-            if variant == "full_carry":
+            if variant in ("full_carry", "lean"):
                 metric_sums = jax.tree.map(jnp.add, metric_sums, s.metrics)
             if variant == "policy":
                 out["log_prob_mean"] = log_prob.mean()
@@ -119,8 +125,12 @@ def make_rollout(trainer, variant: str):
         keys = jax.random.split(rng, trainer.cfg.train.rollout_steps)
         zeros = jax.tree.map(jnp.zeros_like, ts.env_state.metrics)
         (env_state, metric_sums), out = jax.lax.scan(one_step, (ts.env_state, zeros), keys)
-        if variant == "full_carry":
+        if variant in ("full_carry", "lean"):
             out["metrics"] = jax.tree.map(jnp.sum, metric_sums)
+        if variant == "lean":
+            mean, log_std = nets.action_distribution(networks, ts.normalizer, ts.params, out["obs"])
+            out.update(mean=mean, log_prob=nets.gaussian_log_prob(out["action"], mean, log_std),
+                       value=nets.value(networks, ts.normalizer, ts.params, out["obs"]))
         return env_state, out
 
     return rollout
