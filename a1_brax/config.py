@@ -139,6 +139,9 @@ class PPOConfig:
     num_minibatches: int
     hidden_sizes: tuple[int, ...]
     activation: str
+    # What the actor and critic compute in (networks.DTYPES): "bfloat16" halves their matmuls'
+    # cost on a GPU (docs/PERF.md); parameters, Adam and the loss stay float32 either way.
+    network_dtype: str
     init_log_std: float
 
 
@@ -233,6 +236,7 @@ ALLOWED = {
     "env.previous_joints": ("targets", "measured"),
     "curriculum.schedule": ("linear", "power", "constant"),
     "ppo.activation": ("elu", "relu", "tanh", "swish"),
+    "ppo.network_dtype": ("float32", "bfloat16"),
     "ppo.adam_moments": ("carry", "reset"),
     "task.kind": ("linear", "speed", "turn", "omni"),
     "task.command_obs": ("auto", "vector"),

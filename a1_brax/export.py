@@ -49,6 +49,7 @@ checkpoint exits with 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -249,7 +250,8 @@ def jax_actions(cfg: Config, params: dict, normalizer: nets.Normalizer, obs: np.
     import jax
     import jax.numpy as jnp
 
-    networks = nets.make_networks(ACTION_SIZE, cfg.ppo)
+    # The float32 network whatever ppo.network_dtype trained it: the ONNX graph is float32.
+    networks = nets.make_networks(ACTION_SIZE, dataclasses.replace(cfg.ppo, network_dtype="float32"))
     policy = nets.make_policy(networks, jax.tree.map(jnp.asarray, normalizer),
                               jax.tree.map(jnp.asarray, params), deterministic=True)
     # Full float32 matmuls: on a GPU, JAX's default precision may use TF32 (errors ~1e-3).
@@ -344,6 +346,7 @@ def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: i
         "source": {"checkpoint": str(checkpoint_path), "update": update},
         "task": task,
         "network": {"hidden_sizes": list(cfg.ppo.hidden_sizes), "activation": cfg.ppo.activation,
+                    "trained_in": cfg.ppo.network_dtype, "computes_in": "float32",
                     "output": "deterministic action mean (the policy's log-std is not exported)"},
         "input": {
             "name": INPUT_NAME, "shape": ["batch", obs_size], "dtype": "float32",

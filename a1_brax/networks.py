@@ -19,6 +19,7 @@ from flax import struct
 from a1_brax.config import PPOConfig
 
 ACTIVATIONS = {"elu": nn.elu, "relu": nn.relu, "tanh": nn.tanh, "swish": nn.swish}
+DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}  # ppo.network_dtype
 OBS_CLIP = 10.0  # normalised observations are clipped to +-OBS_CLIP
 
 
@@ -34,19 +35,24 @@ class Normalizer:
 
 
 class MLP(nn.Module):
-    """Fully connected network, orthogonal init; the last layer's init gain is `out_gain`."""
+    """Fully connected network, orthogonal init; the last layer's init gain is `out_gain`.
+
+    `dtype` (a DTYPES key) is what the layers compute in; the parameters are float32 whatever
+    it is, and so is the output."""
 
     hidden_sizes: Sequence[int]
     out_size: int
     activation: str
     out_gain: float
+    dtype: str = "float32"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        act = ACTIVATIONS[self.activation]
+        act, dtype = ACTIVATIONS[self.activation], DTYPES[self.dtype]
         for size in self.hidden_sizes:
-            x = act(nn.Dense(size, kernel_init=nn.initializers.orthogonal(math.sqrt(2)))(x))
-        return nn.Dense(self.out_size, kernel_init=nn.initializers.orthogonal(self.out_gain))(x)
+            x = act(nn.Dense(size, dtype=dtype, kernel_init=nn.initializers.orthogonal(math.sqrt(2)))(x))
+        out = nn.Dense(self.out_size, dtype=dtype, kernel_init=nn.initializers.orthogonal(self.out_gain))(x)
+        return out.astype(jnp.float32)
 
 
 @struct.dataclass
@@ -60,8 +66,8 @@ class Networks:
 
 def make_networks(action_size: int, cfg: PPOConfig) -> Networks:
     return Networks(
-        actor=MLP(tuple(cfg.hidden_sizes), action_size, cfg.activation, out_gain=0.01),
-        critic=MLP(tuple(cfg.hidden_sizes), 1, cfg.activation, out_gain=1.0),
+        actor=MLP(tuple(cfg.hidden_sizes), action_size, cfg.activation, 0.01, cfg.network_dtype),
+        critic=MLP(tuple(cfg.hidden_sizes), 1, cfg.activation, 1.0, cfg.network_dtype),
         action_size=action_size,
     )
 

@@ -171,6 +171,7 @@ def test_wrong_type(key, value, words):
         ({"ppo.hidden_sizes": [0]}, "ppo.hidden_sizes"),
         ({"train.checkpoint_every": 10}, "train.checkpoint_every"),  # not a multiple of updates_per_call (50)
         ({"task.name": "nonsense"}, "task.name"),
+        ({"ppo.network_dtype": "float16"}, "ppo.network_dtype"),
     ],
 )
 def test_value_checks(overrides, key):

@@ -1,5 +1,6 @@
 """The Gaussian policy, its normaliser and make_policy."""
 
+import dataclasses
 import math
 
 import jax
@@ -53,3 +54,24 @@ def test_deterministic_policy_returns_the_mean_and_normalises(setup):
     many = jnp.repeat(obs[:1], 20000, axis=0)
     samples, _ = stoch(many, jax.random.PRNGKey(5))
     np.testing.assert_allclose(np.std(samples, 0), np.exp(params["log_std"]), rtol=0.05)
+
+
+def test_bfloat16_network_keeps_float32_parameters_and_matches_a_numpy_forward(setup):
+    """ppo.network_dtype = "bfloat16": the same float32 parameters (one tree for both dtypes),
+    a float32 output, and values within bfloat16's rounding (8 mantissa bits, ~0.4% a
+    rounding) of a float64 NumPy forward pass of the same ELU MLP."""
+    cfg, _, params, normalizer = setup
+    half = nets.make_networks(12, dataclasses.replace(cfg, network_dtype="bfloat16"))
+    half_params = nets.init_params(jax.random.PRNGKey(0), half, 49, cfg)
+    assert jax.tree.map(lambda a: (a.shape, a.dtype), half_params) == jax.tree.map(lambda a: (a.shape, a.dtype), params)
+    obs = np.random.default_rng(1).normal(size=(64, 49))
+    x = np.clip((obs - np.asarray(normalizer.mean)) / np.asarray(normalizer.std), -nets.OBS_CLIP, nets.OBS_CLIP)
+    layers = list(params["critic"]["params"].values())
+    for layer in layers[:-1]:
+        x = x @ np.asarray(layer["kernel"], np.float64) + np.asarray(layer["bias"])
+        x = np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+    ref = (x @ np.asarray(layers[-1]["kernel"], np.float64) + np.asarray(layers[-1]["bias"]))[:, 0]
+    got = nets.value(half, normalizer, params, jnp.asarray(obs, jnp.float32))
+    assert got.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(got), ref, rtol=0.05, atol=0.05 * np.abs(ref).mean())
+    assert not np.allclose(np.asarray(got), ref, rtol=1e-5, atol=1e-6)  # it did compute in bfloat16
