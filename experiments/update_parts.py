@@ -20,6 +20,8 @@ around the actor's near-zero mean):
   lean            `full_carry` storing only obs, action, reward, done, truncation and final_obs,
                   the actor's mean and log-prob and the critic's values recomputed after the
                   scan in one batched call each (what PPO needs, from fewer stored arrays);
+  final_value     `full_carry` storing the critic's value of final_obs, (N,) a step from a
+                  per-step critic call, instead of final_obs itself (N, obs): all GAE needs of it;
   trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
 `--precisions`: "default" is what training uses (TF32 on an H100/H200), "float32" and
@@ -77,7 +79,7 @@ def with_bf16_networks(trainer):
 
 
 ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked",
-            "full_packed", "full_carry", "lean", "trainer")
+            "full_packed", "full_carry", "lean", "final_value", "trainer")
 
 
 def make_rollout(trainer, variant: str):
@@ -103,6 +105,10 @@ def make_rollout(trainer, variant: str):
             if variant == "lean":
                 out.update(obs=obs, action=action, reward=s.reward, done=s.done,
                            truncation=s.info["truncation"], final_obs=s.info["final_obs"])
+            if variant == "final_value":
+                out.update(obs=obs, action=action, log_prob=log_prob, mean=mean, reward=s.reward,
+                           done=s.done, truncation=s.info["truncation"],
+                           final_value=nets.value(networks, ts.normalizer, ts.params, s.info["final_obs"]))
             if variant in ("policy_store", "policy_store_nofinal", "full", "full_stacked", "full_carry"):
                 out.update(obs=obs, action=action, log_prob=log_prob, mean=mean, reward=s.reward,
                            done=s.done, truncation=s.info["truncation"])
@@ -116,7 +122,7 @@ def make_rollout(trainer, variant: str):
                      s.info["truncation"][:, None], s.info["final_obs"]], axis=1)
             if variant in ("full_stacked", "full_packed"):
                 out["metrics"] = jnp.sum(jnp.stack([s.metrics[k] for k in sorted(s.metrics)]), axis=1)
-            if variant in ("full_carry", "lean"):
+            if variant in ("full_carry", "lean", "final_value"):
                 metric_sums = jax.tree.map(jnp.add, metric_sums, s.metrics)
             if variant == "policy":
                 out["log_prob_mean"] = log_prob.mean()
@@ -125,7 +131,7 @@ def make_rollout(trainer, variant: str):
         keys = jax.random.split(rng, trainer.cfg.train.rollout_steps)
         zeros = jax.tree.map(jnp.zeros_like, ts.env_state.metrics)
         (env_state, metric_sums), out = jax.lax.scan(one_step, (ts.env_state, zeros), keys)
-        if variant in ("full_carry", "lean"):
+        if variant in ("full_carry", "lean", "final_value"):
             out["metrics"] = jax.tree.map(jnp.sum, metric_sums)
         if variant == "lean":
             mean, log_std = nets.action_distribution(networks, ts.normalizer, ts.params, out["obs"])
