@@ -139,8 +139,8 @@ class PPOConfig:
     num_minibatches: int
     hidden_sizes: tuple[int, ...]
     activation: str
-    # What the actor and critic compute in (networks.DTYPES): "bfloat16" halves their matmuls'
-    # cost on a GPU (docs/PERF.md); parameters, Adam and the loss stay float32 either way.
+    # What the actor and critic compute in (networks.DTYPES): "bfloat16" makes the PPO epochs
+    # 1.5x faster on an H200 (docs/PERF.md); parameters, Adam and the loss stay float32.
     network_dtype: str
     init_log_std: float
 
