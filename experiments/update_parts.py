@@ -26,7 +26,7 @@ around the actor's near-zero mean):
 Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
 `--precisions`: "default" is what training uses (TF32 on an H100/H200), "float32" and
 "tensorfloat32" are `jax.default_matmul_precision`'s, "bf16-networks" the networks computing in
-bfloat16 (flax `Dense(dtype=bfloat16)` on the same float32 parameters). JAX's own "bfloat16"
+bfloat16 on the same float32 parameters (`ppo.network_dtype = "bfloat16"`). JAX's own "bfloat16"
 precision names the default algorithm, not a bfloat16 computation (session 26's H200 gave it
 the default's numbers and time), so it is not offered. Each row: compile + first call, and the
 mean of `--repeats` further calls, seconds. The JSON is rewritten after every row.
@@ -40,7 +40,6 @@ import json
 import sys
 from pathlib import Path
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
@@ -55,31 +54,15 @@ sys.path.insert(0, str(ROOT / "experiments"))
 from bench import _timed as timed, block, card_name, config_for, git_state, memory, versions  # noqa: E402
 
 
-class BF16MLP(nn.Module):
-    """`networks.MLP` computing in bfloat16 (float32 parameters, the same names; float32 out)."""
-
-    hidden_sizes: tuple
-    out_size: int
-    activation: str
-
-    @nn.compact
-    def __call__(self, x):
-        act = nets.ACTIVATIONS[self.activation]
-        for size in self.hidden_sizes:
-            x = act(nn.Dense(size, dtype=jnp.bfloat16)(x))
-        return nn.Dense(self.out_size, dtype=jnp.bfloat16)(x).astype(jnp.float32)
-
-
 def with_bf16_networks(trainer):
-    """The same trainer whose actor and critic compute in bfloat16."""
-    half = lambda mlp: BF16MLP(tuple(mlp.hidden_sizes), mlp.out_size, mlp.activation)
-    networks = trainer.networks.replace(actor=half(trainer.networks.actor),
-                                        critic=half(trainer.networks.critic))
-    return dataclasses.replace(trainer, networks=networks)
+    """The same trainer whose actor and critic compute in bfloat16 (`ppo.network_dtype`)."""
+    ppo = dataclasses.replace(trainer.cfg.ppo, network_dtype="bfloat16")
+    return dataclasses.replace(trainer, networks=nets.make_networks(trainer.env.action_size, ppo))
 
 
 ROLLOUTS = ("raw", "policy", "policy_store", "policy_store_nofinal", "full", "full_stacked",
             "full_packed", "full_carry", "lean", "final_value", "trainer")
+CARRIED = ("full_carry", "lean", "final_value")  # metrics summed per world in the scan's carry
 
 
 def make_rollout(trainer, variant: str):
@@ -122,7 +105,7 @@ def make_rollout(trainer, variant: str):
                      s.info["truncation"][:, None], s.info["final_obs"]], axis=1)
             if variant in ("full_stacked", "full_packed"):
                 out["metrics"] = jnp.sum(jnp.stack([s.metrics[k] for k in sorted(s.metrics)]), axis=1)
-            if variant in ("full_carry", "lean", "final_value"):
+            if variant in CARRIED:
                 metric_sums = jax.tree.map(jnp.add, metric_sums, s.metrics)
             if variant == "policy":
                 out["log_prob_mean"] = log_prob.mean()
@@ -131,7 +114,7 @@ def make_rollout(trainer, variant: str):
         keys = jax.random.split(rng, trainer.cfg.train.rollout_steps)
         zeros = jax.tree.map(jnp.zeros_like, ts.env_state.metrics)
         (env_state, metric_sums), out = jax.lax.scan(one_step, (ts.env_state, zeros), keys)
-        if variant in ("full_carry", "lean", "final_value"):
+        if variant in CARRIED:
             out["metrics"] = jax.tree.map(jnp.sum, metric_sums)
         if variant == "lean":
             mean, log_std = nets.action_distribution(networks, ts.normalizer, ts.params, out["obs"])
