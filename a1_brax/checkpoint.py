@@ -120,8 +120,8 @@ class CheckpointManager:
 
     def restore_step(self, step: int, template):
         """The training state of checkpoint `step` in `template`'s structure. The `UNSAVED`
-        leaves come from the template, whether or not the checkpoint holds them (those of
-        session 6's first batch do)."""
+        leaves come from the template, whether or not the checkpoint holds them (early batches'
+        checkpoints, saved before the index was left out, do)."""
         first_error = None
         for item in (_to_savable(template), _to_savable(template, keep_unsaved=True)):
             try:

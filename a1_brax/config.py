@@ -140,7 +140,7 @@ class PPOConfig:
     hidden_sizes: tuple[int, ...]
     activation: str
     # What the actor and critic compute in (networks.DTYPES): "bfloat16" makes the PPO epochs
-    # 1.5x faster on an H200 (docs/PERF.md); parameters, Adam and the loss stay float32.
+    # 1.5x faster on an H200 GPU (docs/PERF.md); parameters, Adam and the loss stay float32.
     network_dtype: str
     init_log_std: float
 

@@ -2,9 +2,9 @@
 `run_dir/hosts.jsonl` (one JSON line per start or resume, with the update it started from).
 
 Two runs of one config compute the same numbers bit for bit only on the same install and
-host: on a CPU, XLA compiles for the host's instruction set, and session 24 measured a run's
-first update differing in the 7th digit from the same command on an earlier session's machine
-(docs/RESULTS.md, "Reproducibility across machines"). This file says what to compare.
+host: on a CPU, XLA compiles for the host's instruction set, and the same command's first
+update on two CPU hosts differed in the 7th digit (docs/RESULTS.md, "What we learned").
+This file says what to compare.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Domain randomisation and pushes, driven by the curriculum factor k_c.
 
 At each reset a world draws unit variates (stored in `state.info`); the physical values follow
-the current k_c at every step (NOTES.md's reading of the paper):
+the current k_c at every step (docs/DESIGN.md's reading of the paper):
 - torso COM offset  = k_c * U(-r, r) per axis (m),
 - friction          = c + k_c * (U(a, b) - c), c = (a + b) / 2,
 - motor strength    = c + k_c * (U(a, b) - c) per joint (scales the PD torque and its limit).

@@ -66,7 +66,7 @@ def joint_speed(x: RewardInputs, task: TaskConfig) -> jax.Array:
 
 
 def slip(x: RewardInputs, task: TaskConfig) -> jax.Array:
-    """Tangential (x, y) speed and yaw rate of the feet that touch the ground (NOTES.md)."""
+    """Tangential (x, y) speed and yaw rate of the feet that touch the ground (docs/DESIGN.md)."""
     per_foot = jnp.sum(x.foot_vel[:, :2] ** 2, axis=-1) + x.foot_ang_vel[:, 2] ** 2
     return x.k_c * jnp.sum(x.foot_contact * per_foot)
 

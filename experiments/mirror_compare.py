@@ -6,7 +6,7 @@ and the tracked velocity, each also in standard errors of the difference
 are not independent (the mirror image meets the policy's pushes, not their mirror images); the
 JSON files keep no per-episode figures to pair them by.
 
-    python experiments/mirror_compare.py --out experiments/results/cpu-20261218g/mirror/compare.md \\
+    python experiments/mirror_compare.py --out experiments/results/mirror/compare.md \\
         MIRRORED.json=OWN.json [...]
 """
 

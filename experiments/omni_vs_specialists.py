@@ -1,11 +1,11 @@
-"""An omni policy on each of the five paper tasks, next to that task's specialist (issue 8).
+"""An omni policy on each of the five paper tasks, next to that task's specialist.
 
 Both policies run the same episodes (same seed, so the same randomisation draws, pushes and, for
 forward_speed, the same target speeds) with `a1_brax.eval`'s metrics; the omni policy observes the
 task's command as the 3-vector (`eval.omni_on_task`).
 
     python experiments/omni_vs_specialists.py --omni runs/omni-distill --episodes 100 --engine mujoco \
-        --out experiments/results/cpu-20261212/omni-distill/vs-specialists
+        --out experiments/results/omni/distill/vs-specialists
 """
 
 from __future__ import annotations

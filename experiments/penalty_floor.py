@@ -1,8 +1,8 @@
 """What the penalties cost a robot that only stands (zero action: the standing pose as the PD
 target) at k_c = 1, beside what they cost the shipped walking policies: the floor under the
-penalty per step that Table 3's returns leave room for (docs/RESULTS.md, "Return").
+penalty per step that Table 3's returns leave room for (docs/RESULTS.md, "What we learned").
 
-    python experiments/penalty_floor.py --out experiments/results/cpu-20261213/penalty_floor
+    python experiments/penalty_floor.py --out experiments/results/penalty-floor/penalty_floor
 
 Standing runs 64 worlds for 500 control steps (5 s) at full randomisation without pushes (a
 pushed robot that only stands falls within about 300 steps: push_survival.py), in MJX. The
@@ -22,7 +22,7 @@ from a1_brax import eval as evaluation
 from a1_brax import load_config, make_env, rewards
 
 RESULTS = Path(__file__).resolve().parent / "results"
-WALKING = [RESULTS / f"h200-20261213/paper-{task}/eval/{task}.json"
+WALKING = [RESULTS / f"table3/{task}/eval/{task}.json"
            for task in ("forward", "backward", "turn_cw", "turn_ccw")]
 NO_PUSHES = {"randomization.push_force_prob": "0.0", "randomization.push_torque_prob": "0.0"}
 

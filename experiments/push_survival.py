@@ -1,6 +1,6 @@
 """How long a robot holding its standing pose (zero action) survives the pushes, at k_c = 1.
 
-    python experiments/push_survival.py --durations 0.005 0.0025 --out experiments/results/cpu-20261212/push_survival.json
+    python experiments/push_survival.py --durations 0.005 0.0025 --out experiments/results/push/survival.json
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 # seed 0, deterministic) under push forces of 0-1000 N and torques of 0 and 100 N m, all other
 # randomisation as trained, then tabulate with experiments/seed_table.py.
 # Usage: bash experiments/push_sweep.sh TASK OUT_DIR [POLICY]   (POLICY: policies/TASK.msgpack)
-#   bash experiments/push_sweep.sh forward experiments/results/cpu-20261216b/push-sweep/forward
+#   bash experiments/push_sweep.sh forward experiments/results/push/sweep/forward
 set -e
 task=$1; out=$2; policy=${3:-policies/$task.msgpack}
 mkdir -p "$out"

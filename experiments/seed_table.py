@@ -3,10 +3,10 @@ evaluated policy (discounted return, steps, falls, penalties a step, torque and 
 step; MJX rows), then per recipe the mean and std over its seeds, so that a recipe's gain can be
 set against the seed-to-seed spread.
 
-    python experiments/seed_table.py --out experiments/results/cpu-20261215/seeds \\
-        control=experiments/results/cpu-20261213c/forward-kp60/eval/forward.json \\
-        control=experiments/results/cpu-20261215/forward-kp60-s1/eval/forward.json \\
-        kp80=experiments/results/cpu-20261213c/forward-kp80/eval/forward.json ...
+    python experiments/seed_table.py --out experiments/results/kp/forward/seeds-1300 \\
+        control=runs/forward-kp60-s0/eval/forward.json \\
+        control=runs/forward-kp60-s1/eval/forward.json \\
+        kp80=runs/forward-kp80-s0/eval/forward.json ...
 """
 
 from __future__ import annotations

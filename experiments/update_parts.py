@@ -1,5 +1,5 @@
-"""Where one update's time goes beyond the raw env (issue 5): its parts, each jitted and timed
-alone on one device, so that the trainer's 0.73x of the raw ceiling can be split into causes.
+"""Where one update's time goes beyond the raw env: its parts, each jitted and timed
+alone on one device, so that the trainer's gap to the raw ceiling splits into causes.
 
     python experiments/update_parts.py --worlds 4096 --rollout-steps 32 --repeats 5 \
         --out runs/update_parts.json
@@ -27,8 +27,8 @@ Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs)
 `--precisions`: "default" is what training uses (TF32 on an H100/H200), "float32" and
 "tensorfloat32" are `jax.default_matmul_precision`'s, "bf16-networks" the networks computing in
 bfloat16 on the same float32 parameters (`ppo.network_dtype = "bfloat16"`). JAX's own "bfloat16"
-precision names the default algorithm, not a bfloat16 computation (session 26's H200 gave it
-the default's numbers and time), so it is not offered. Each row: compile + first call, and the
+precision names the default algorithm, not a bfloat16 computation (on an H200 it gave the
+default's numbers and time), so it is not offered. Each row: compile + first call, and the
 mean of `--repeats` further calls, seconds. The JSON is rewritten after every row.
 """
 

@@ -105,7 +105,7 @@ def test_the_task_index_is_not_saved_and_older_checkpoints_restore(tmp_path):
     restored = checkpoint.CheckpointManager(tmp_path / "old").restore_latest(_training_state(0.0, task=1))
     assert int(restored.update) == 5 and int(restored.env_state.info["task"]) == 1
     np.testing.assert_array_equal(restored.params["w"], np.full(3, 5.0))
-    # A checkpoint that holds the index (session 6's first batch saved it) restores as well, and
+    # A checkpoint that holds the index (early batches saved it) restores as well, and
     # the index still comes from the template.
     held = checkpoint.CheckpointManager(tmp_path / "held")
     held._manager.save(7, args=checkpoint.ocp.args.StandardSave(

@@ -19,7 +19,7 @@ from a1_brax.config import (
     with_overrides,
 )
 
-# What configs/<task>.toml promise (the paper's section 4 and NOTES.md).
+# What configs/<task>.toml promise (the paper's section 4 and docs/DESIGN.md's readings).
 EXPECTED_TASKS = {
     "forward": ("linear", 1.0),
     "backward": ("linear", -1.0),
@@ -63,8 +63,8 @@ def test_every_profile_loads(profile):
 
 
 def test_fast_peaked_is_fast_with_the_peaked_velocity_term():
-    """The profile of docs/RESULTS.md's "The peaked velocity term on the GPU" runs, which were
-    `--profile fast --set task.velocity_shape=peaked`."""
+    """The fast profile with `--set task.velocity_shape=peaked`, nothing else (docs/RESULTS.md,
+    "The fast profiles on a GPU")."""
     fast = load_config("turn_ccw", profile="fast", overrides={"task.velocity_shape": "peaked"})
     assert load_config("turn_ccw", profile="fast-peaked") == fast
     assert load_config("turn_ccw", profile="fast").task.velocity_shape == "capped"

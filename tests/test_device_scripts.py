@@ -52,7 +52,7 @@ def test_save_then_restore_in_a_new_checkout_gives_back_the_batch(unfinished_bat
     kept = repo / "experiments/results/x/b/forward-s1/metrics.jsonl.gz"
     assert gzip.decompress(kept.read_bytes()) == (repo / "runs/device/b/forward-s1/metrics.jsonl").read_bytes()
 
-    shutil.rmtree(repo / "runs")  # what a new session's checkout looks like
+    shutil.rmtree(repo / "runs")  # what a fresh checkout looks like
     restored = keep_batch(repo, "restore", "b", "experiments/results/x/b")
     assert restored.returncode == 0, restored.stdout + restored.stderr
     assert files_of(repo / "runs") == before
@@ -232,7 +232,7 @@ def test_pack_sends_the_checkpoint_of_unfinished_lanes_and_the_new_snapshots(tmp
 
 
 def test_pack_runs_names_files_without_plus_and_keeps_snapshots_apart(tmp_path: Path):
-    """The device tool refuses a file name with "+" and a file over 16 MiB (session 20)."""
+    """Packed for a transfer that refuses a file name with "+" and a file over 16 MiB."""
     run = tmp_path / "runs/device/turn_cw+n800-fast"
     for name in ("config.json", "metrics.jsonl", "train.log", "policy.msgpack", "checkpoints/800/state",
                  "tb/events", "policies/000050.msgpack", "policies/000100.msgpack", "policies/000800.msgpack"):

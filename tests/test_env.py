@@ -41,7 +41,7 @@ def _with_qpos(state, qpos):
 def test_observation_size(task):
     cfg = load_config(task, {"randomization.enabled": False})
     env = make_env(cfg)
-    expected = {"forward_speed": 50, "omni": 52}.get(task, 49)  # NOTES.md: 49, plus the command
+    expected = {"forward_speed": 50, "omni": 52}.get(task, 49)  # docs/DESIGN.md: 49, plus the command
     assert env.observation_size == expected
     assert env.action_size == 12
     shapes = jax.eval_shape(env.reset, jax.random.PRNGKey(0))

@@ -33,7 +33,7 @@ def _physical(draws, k_c, cfg):
 
 
 def test_documented_ranges(rcfg):
-    # NOTES.md / the paper: COM +-1.5 mm, friction U(0.5, 1.25), motor strength U(0.9, 1.1).
+    # The paper (docs/DESIGN.md's reading): COM +-1.5 mm, friction U(0.5, 1.25), motor strength U(0.9, 1.1).
     assert rcfg.enabled
     assert rcfg.com_range == 0.0015
     assert rcfg.friction_range == (0.5, 1.25)

@@ -1,5 +1,5 @@
 """a1_brax/rewards.py (and the task formulas of a1_brax/tasks.py): each of the 9 terms against the
-paper's formula (section 4, with NOTES.md's readings), recomputed in plain numpy."""
+paper's formula (section 4, with docs/DESIGN.md's readings), recomputed in plain numpy."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""experiments/run_stats.py: speed, device calls, learning-rate and tracked-velocity statistics."""
+"""experiments/run_stats.py: speed, calls (one per process), learning-rate and tracked-velocity statistics."""
 
 import importlib.util
 from pathlib import Path

@@ -247,7 +247,8 @@ def test_cli_trains_resumes_and_rejects_bad_input(tmp_path, capsys):
 def test_learns_to_walk_forward_on_the_velocity_signal():
     """k_c fixed at 0 (velocity reward only): the mean forward velocity must rise.
 
-    Measured on a 2-core Xeon (session 25, seeds 0, 1, 2): the last 5 updates' mean velocity is
+    Measured on a 2-core CPU (seeds 0, 1, 2; experiments/results/suite-time/
+    learning-test-margin.txt): the last 5 updates' mean velocity is
     0.117, 0.122, 0.121 m/s above the first 5's at update 25, and 0.002-0.008 at update 10,
     before learning shows; the 0.08 bar sits between. (At 30 updates and a 0.15 bar, seed 2
     failed: 0.133.)"""

@@ -1,6 +1,6 @@
 <!--
-  Unitree A1, written from its published figures (shared/A1_FIGURES.md: Unitree's URDF as used by
-  MuJoCo Menagerie's unitree_a1). Primitive geoms only. Collision: the four foot spheres and the
+  Unitree A1, written from its published figures (Unitree's URDF as used by MuJoCo Menagerie's
+  unitree_a1; docs/MODEL.md). Primitive geoms only. Collision: the four foot spheres and the
   trunk box (fall detection) against the floor; everything else is visual (group 1, no contacts).
   Joints are torque-driven (motor actuators, +-33.5 N*m); the PD law that turns joint-position
   targets into torques runs in a1_brax/robot.py every physics step, so that motor-strength

@@ -1,21 +1,20 @@
-# Here: keep a paper batch across sessions. runs/ is ignored, and a new session's checkout has
-# none: session 10 started without runs/carry/paper_fs and runs/device/paper_fs, so forward_speed's
-# four seeds, at update 3750 of 5000, lost their checkpoints and the metrics of updates 1-3750.
+# Here: keep a paper batch across checkouts. runs/ is ignored, so a fresh checkout has none, and
+# an unfinished batch would lose its checkpoints and the metrics of every update so far.
 #   save BATCH DIR     after unpack_batch.sh: each lane's config and gzipped metrics (its whole
 #                      history, runs/device/BATCH) into DIR/<lane>/ (commit them under
 #                      experiments/results/), and, while the batch is unfinished, its carry
 #                      (runs/carry/BATCH: lanes.json, each lane's config and latest checkpoint,
 #                      7 MiB a 100-world lane) into experiments/carry/BATCH.tar.gz: commit it
-#                      too, as the next session's only copy
+#                      too, as the only copy a fresh checkout gets
 #   carry BATCH        only the tarball, refreshed from runs/carry/BATCH (or removed once the
 #                      batch has finished): unpack_batch.sh runs it after every unpack of a batch
 #                      that has one, so that the tree never sends an older checkpoint than here
-#   restore BATCH DIR  in the next session: runs/device/BATCH from DIR's metrics, and
+#   restore BATCH DIR  in a fresh checkout: runs/device/BATCH from DIR's metrics, and
 #                      runs/carry/BATCH from experiments/carry/BATCH.tar.gz, so that the next
 #                      call carries runs/carry/BATCH and unpack_batch.sh merges into the whole history
-# The tarball is tracked, so every device call sends it with the tree (docs/GPU.md counts the
-# 64 MiB); `git rm` it once unpack_batch.sh says the batch is finished.
-# Usage: bash experiments/device/keep_batch.sh save paper_fs1 experiments/results/h100-20261216/paper_fs1
+# The tarball is tracked, so every call that sends the working tree sends it (mind a 64 MiB
+# limit on what a call sends); `git rm` it once unpack_batch.sh says the batch is finished.
+# Usage: bash experiments/device/keep_batch.sh save paper_fs1 experiments/results/<topic>/paper_fs1
 set -euo pipefail
 shopt -s nullglob
 mode=${1:?save, carry or restore} batch=${2:?BATCH} dir=${3:-}
@@ -24,7 +23,7 @@ pack_carry() {  # reproducible bytes (sorted names, no times or owners): a save 
   if [ -d "$carry" ]; then
     mkdir -p experiments/carry
     tar --sort=name --mtime=@0 --owner=0 --group=0 --numeric-owner -cf - -C runs/carry "$batch" | gzip -n > "$tarball"
-    echo "$tarball: $(du -h "$tarball" | cut -f1), $(for l in "$carry"/*/checkpoints; do echo "$(basename "$(dirname "$l")") $(ls "$l")"; done | tr '\n' ' ')(commit it: the next session's only copy of the checkpoints)"
+    echo "$tarball: $(du -h "$tarball" | cut -f1), $(for l in "$carry"/*/checkpoints; do echo "$(basename "$(dirname "$l")") $(ls "$l")"; done | tr '\n' ' ')(commit it: a fresh checkout's only copy of the checkpoints)"
   else
     rm -f "$tarball"
     echo "$batch: finished, no carry to keep${1:+; git rm $tarball if it was committed}"

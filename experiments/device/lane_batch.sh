@@ -1,6 +1,6 @@
 # Here: make a one-lane batch NEW out of lane LANE of batch BATCH, so that it fits one device
 # call's carry with the wheels (a 100-world lane is 7 MiB; four take two calls, and the second
-# call of two can be lost when the machine is taken back: session 9 lost two so).
+# call of two is lost if the machine is taken back between them).
 # runs/carry/$NEW gets lanes.json (that lane only) and a copy of the lane's carry (config, latest
 # checkpoint); runs/device/$NEW/$LANE starts as a copy of runs/device/$BATCH/$LANE, so that
 # `unpack_batch.sh <files_at> $NEW` merges the new metrics into the lane's whole history.

@@ -4,7 +4,7 @@
 # finished lane needs none, and an older one must not travel again), and its policy snapshots
 # (policies/NNNNNN.msgpack) of updates after SINCE (default 0: all; LANE=SINCE sets one lane's),
 # none if SNAPSHOTS=0. A lane without a checkpoint is left out. Each lane's line goes to stderr.
-# Used by paper_batch.sh (on the GPU machine) and adopt_local_batch.sh (here).
+# Used by paper_batch.sh (on the GPU node) and adopt_local_batch.sh (here).
 # Usage: [SNAPSHOTS=0] [SINCE=N] bash experiments/device/pack_batch.sh RUN_DIR [LANE=SINCE ...] > batch.tar.gz
 set -euo pipefail
 shopt -s nullglob
@@ -24,7 +24,7 @@ cd "$run_dir"
     for file in config.json metrics.jsonl policy.msgpack; do
       if [ -f "$lane/$file" ]; then echo "$lane/$file"; else echo "$lane: no $file" >&2; fi
     done
-    [ -f "$lane/hosts.jsonl" ] && echo "$lane/hosts.jsonl"  # where it ran (since session 24)
+    [ -f "$lane/hosts.jsonl" ] && echo "$lane/hosts.jsonl"  # where it ran
     total=$("$py" -c "import json, sys; print(json.load(open(sys.argv[1]))['train']['num_updates'])" "$lane/config.json" \
             || echo "?")
     [ "$latest" -ge "$total" ] 2>/dev/null || find "$lane/checkpoints/$latest"  # unknown total: packed

@@ -1,8 +1,8 @@
 # There (or here, for a test): pack the runs of train_tasks.sh's entries for the trip back, as
 # $OUT/<entry>-<profile>.tar.gz (config, metrics, final policy, log; checkpoints too with
 # KEEP_CHECKPOINTS=1) and $OUT/<entry>-<profile>-policies.tar.gz (the snapshots of every 100th
-# update). The device tool refuses a file name with "+" and a file over 16 MiB (an 800-update
-# run's 16 snapshots of 1.1 MiB each, session 20): so "+" is "_" in these names, and the
+# update). The transfer back refuses a file name with "+" and a file over 16 MiB (an 800-update
+# run's 16 snapshots of 1.1 MiB each): so "+" is "_" in these names, and the
 # snapshots travel apart, one in two.
 # Usage: OUT=<dir> bash experiments/device/pack_runs.sh PROFILE ENTRY... (from the repo root)
 set -euo pipefail

@@ -3,7 +3,7 @@
 # BATCH names the batch (default: paper); it lives in runs/carry/$BATCH, which travels both ways:
 # carry it in (it is resumed when it holds lanes.json) and unpack what comes back with
 # `bash experiments/device/unpack_batch.sh <files_at> $BATCH` (and, for a batch that outlives the
-# session, `bash experiments/device/keep_batch.sh save $BATCH <results dir>`: runs/ is not kept).
+# checkout, `bash experiments/device/keep_batch.sh save $BATCH <results dir>`: runs/ is not kept).
 # While the machine stays warm (a next call within 30 s), its own copy is still there: then leave
 # it out of `carry`, which would otherwise replace it. Two batches can follow each other in one
 # call (STOP_AT counts from each script's start).
@@ -21,7 +21,7 @@ batch=${BATCH:-paper}
 dir=runs/carry/$batch
 export JAX_COMPILATION_CACHE_DIR=$PWD/runs/jax_cache  # reused while the machine stays warm
 latest_checkpoint() { ls "$1/checkpoints" 2>/dev/null | grep -xE '[0-9]+' | sort -n | tail -n 1; }
-# a batch kept across sessions (experiments/device/keep_batch.sh) travels in the tree: unpack it
+# a batch kept across checkouts (experiments/device/keep_batch.sh) travels in the tree: unpack it
 # unless the carry (or the warm machine) already holds the batch
 if [ ! -d "$dir" ] && [ -f "experiments/carry/$batch.tar.gz" ]; then
   mkdir -p runs/carry && tar xzf "experiments/carry/$batch.tar.gz" -C runs/carry || exit 1
@@ -39,7 +39,7 @@ else
   start="--run-dir $dir --tasks ${TASKS:-forward backward turn_cw turn_ccw} --seeds ${SEEDS:-0} --profile paper"
 fi
 # python's --time-limit counts from its batch setup: its import and exit and the packing after it
-# took up to 25 s more (session 7: a call of STOP_AT=585 under timeout_s=600 was killed packing)
+# took up to 25 s more (a call of STOP_AT=585 under a 600 s limit was killed while packing)
 limit=$(( ${STOP_AT:-540} - SECONDS - 25 ))
 echo "$batch: python gets ${limit}s"
 [ "$limit" -ge 90 ] || { echo "too little time left (${limit}s) for a compile and a chunk"; exit 1; }

@@ -1,14 +1,13 @@
-# GPU session, issue 5's paper-configuration target: where the 100-world control step's latency
+# On a GPU, for the paper's configuration: where the 100-world control step's latency
 # goes, and what the solver settings and XLA's command buffers buy. One process per variant (XLA
 # flags are read at start-up):
 #   raw:  experiments/bench_env.py at 100 and 500 worlds (ms per control step, 200 steps);
 #   ours: experiments/bench.py --sections ours at 100 worlds, 128-step rollouts (s per update of
 #         the paper's configuration), for the variants marked "+ours".
-# (Several paper-sized runs side by side: bench_changes.sh, step 4.)
 # Usage there: bash experiments/device/paper_latency.sh
 # Brings back $OUT/paper-latency.tar.gz (every JSON and log, re-packed after each variant) and
 # prints a summary table last. On an H100 each variant takes 60-80 s (raw) plus 60 s (ours): the
-# whole list does not fit one 10-minute call (session 5 ran out during the fifth variant).
+# whole list does not fit one 10-minute call.
 source experiments/device/setup.sh || exit 1
 dir=runs/device/paper-latency
 rm -rf "$dir" && mkdir -p "$dir"

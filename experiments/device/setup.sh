@@ -1,5 +1,5 @@
-# Sourced at the start of every GPU-machine command (see ../../docs/GPU.md):
-# installs the carried wheels (.whl/, made by ../shared/device/wheels.sh, or WHEELS=.whl-train,
+# Sourced at the start of every command on an offline GPU node (docs/GPU.md):
+# installs the carried wheels (.whl/, filled with `pip download`, or WHEELS=.whl-train,
 # the training-only set of experiments/device/slim_wheels.sh) and sets the paths.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
   --target /tmp/site "${WHEELS:-.whl}"/*.whl || return 1

@@ -1,11 +1,11 @@
 # Here, around a GPU call whose tree and carry would pass the 64 MiB a call may send (docs/GPU.md):
-#   on           leave experiments/results/ (the kept results: 42 MB, which no call reads) out of
+#   on           leave experiments/results/ (the kept results, which no call reads) out of
 #                the working tree with git's sparse checkout, so that it does not travel;
 #   off          bring it back, byte for byte (the files stay tracked throughout: nothing is
 #                deleted in the index, whatever is committed meanwhile);
 #   size [PATH]  what a call would send: the files of the working tree git does not ignore, and
-#                each PATH to carry, in bytes and in KiB of disk blocks (the device tool refused
-#                63.5 MiB of bytes that were 65.1 MiB of blocks, session 13).
+#                each PATH to carry, in bytes and in KiB of disk blocks (a limit may count
+#                blocks: 63.5 MiB of bytes can be 65.1 MiB of blocks).
 # Turn it off before unpacking a call's files: they go under experiments/results/.
 # Usage: bash experiments/device/slim_tree.sh on|off|size [PATH...]
 set -euo pipefail

@@ -1,8 +1,8 @@
 # Here: the wheels a training call needs, smaller, into .whl-train/ (ignored, 11.4 MiB), for calls whose
-# tree and carry press on the 64 MiB a device call may send (docs/GPU.md). From .whl/
-# (../shared/device/wheels.sh, 21 MiB) it
+# tree and carry press on a 64 MiB limit on what a call may send. From .whl/
+# (the full set, docs/GPU.md, 21 MiB) it
 #   - leaves out the wheels that only rendering uses (PyOpenGL, glfw, mediapy: training, the
-#     batch and MJX evals import none of them; checked here with them blocked, docs/GPU.md),
+#     batch and MJX evals import none of them; checked with them blocked),
 #   - rewrites mujoco-mjx's wheel without mujoco/mjx/test_data/ (the models of MJX's own tests
 #     and speed test: 15.6 MiB unpacked, 6.2 of the wheel's 6.9 MiB; nothing else reads them),
 #     and mujoco-core's without mujoco/doc/ (MuJoCo's documentation, .rst and images: 0.75 of its
@@ -11,7 +11,7 @@
 # Usage: bash experiments/device/slim_wheels.sh
 set -euo pipefail
 src=.whl dest=.whl-train
-ls "$src"/mujoco_mjx-*.whl > /dev/null || { echo "no $src/mujoco_mjx-*.whl: run ../shared/device/wheels.sh first"; exit 1; }
+ls "$src"/mujoco_mjx-*.whl > /dev/null || { echo "no $src/mujoco_mjx-*.whl: fill it with pip download first (docs/GPU.md)"; exit 1; }
 rm -rf "$dest" && mkdir -p "$dest"
 drop_from() {  # wheel folder: copy the wheel into $dest without the files under folder
   python3 - "$1" "$dest/$(basename "$1")" "$2" <<'PY'

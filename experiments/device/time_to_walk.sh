@@ -1,4 +1,4 @@
-# GPU session, issue 5's fast-profile target: train `forward` with the fast profile alone on the
+# On a GPU, for the fast profile's time to a walking robot: train `forward` with the fast profile alone on the
 # GPU, then score its last policy snapshots (>= MIN_UPDATE) over 100 episodes at full
 # randomisation in MJX (seed 0, the reported seed: this measures a curve, it picks nothing).
 # The wall time to a snapshot is metrics.jsonl's `wall_time` at its update (process start to the

@@ -1,4 +1,4 @@
-# GPU session: train TASKS (default: forward) with PROFILE (default: fast) inside a BUDGET of
+# On a GPU: train TASKS (default: forward) with PROFILE (default: fast) inside a BUDGET of
 # seconds (default 400), then measure env throughput (BENCH_WORLDS).
 # PARALLEL=1 trains all tasks at once, one process each on the same GPU (each gets 1/n of its
 # memory): the compiles overlap on the CPU cores and the GPU sees n x the worlds.

@@ -1,5 +1,5 @@
 """Run `python -m MODULE ARGS` with the render-only packages (PyOpenGL, glfw, mediapy) blocked,
-as on a device call that installs experiments/device/slim_wheels.sh's set, which lacks them.
+as on a GPU node that installs experiments/device/slim_wheels.sh's set, which lacks them.
 
     PYTHONPATH=<the slim set installed> python experiments/device/without_render.py a1_brax.batch --tasks forward ...
 """
