@@ -55,12 +55,16 @@ class ObsScaleConfig:
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
+    # The robot model (`ROBOTS`): assets/<robot>/scene.xml, adapted at load time (robot.py).
+    robot: str
     num_worlds: int
     episode_length: int
     ctrl_dt: float
     sim_dt: float
     solver_iterations: int
     ls_iterations: int
+    # MJX: per contact dimension, the deepest robot-vs-floor contacts the solver gets (robot.py).
+    max_contact_points: int
     kp: float
     kd: float
     action_scale: float
@@ -68,6 +72,8 @@ class EnvConfig:
     arena_half_size: float
     min_torso_height: float
     max_tilt: float
+    # A thigh or calf (not a foot) on the floor ends the episode too, as the trunk and hips do.
+    fall_on_knee_contact: bool
     init_joint_noise: float
     obs_noise: ObsNoiseConfig
     obs_scale: ObsScaleConfig
@@ -230,9 +236,11 @@ class Config:
         return dataclasses.asdict(self)
 
 
+ROBOTS = ("a1", "menagerie_a1")
 PAPER_TASKS = ("forward", "forward_speed", "backward", "turn_cw", "turn_ccw")
 TASKS = PAPER_TASKS + ("omni",)
 ALLOWED = {
+    "env.robot": ROBOTS,
     "env.previous_joints": ("targets", "measured"),
     "curriculum.schedule": ("linear", "power", "constant"),
     "ppo.activation": ("elu", "relu", "tanh", "swish"),
@@ -248,7 +256,7 @@ ALLOWED = {
 }
 POSITIVE = (
     "env.num_worlds", "env.episode_length", "env.ctrl_dt", "env.sim_dt", "env.solver_iterations",
-    "env.ls_iterations", "env.action_scale", "env.arena_half_size", "ppo.learning_rate",
+    "env.ls_iterations", "env.max_contact_points", "env.action_scale", "env.arena_half_size", "ppo.learning_rate",
     "ppo.num_epochs", "ppo.num_minibatches", "ppo.kl_target", "train.num_updates",
     "train.rollout_steps", "train.updates_per_call", "train.checkpoint_every",
     "train.keep_checkpoints", "randomization.push_duration", "task.tracking_sigma_sq",

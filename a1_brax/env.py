@@ -181,8 +181,10 @@ class A1Env(Env):
             "velocity/yaw_rate": m.ang_vel[2],
             "torso/x": m.torso_xy[0],
             "torso/y": m.torso_xy[1],
+            "contact/knee": m.knee_contact,
+            "contact/penetration": m.penetration,
         })
-        metrics = {k: jnp.where(finite, v, 0.0) if k.startswith(("velocity", "torso")) else v
+        metrics = {k: jnp.where(finite, v, 0.0) if k.startswith(("velocity", "torso", "contact")) else v
                    for k, v in metrics.items()}
         return State(
             pipeline_state=new_data,
@@ -326,11 +328,10 @@ class A1Env(Env):
 
     def _fell(self, m: Measurements) -> jax.Array:
         up_z = m.torso_rotmat[2, 2]  # cosine of the torso's tilt
-        return (
-            (m.torso_height < self.cfg.env.min_torso_height)
-            | (up_z < jnp.cos(self.cfg.env.max_tilt))
-            | (m.trunk_contact > 0)
-        )
+        env = self.cfg.env
+        fell = ((m.torso_height < env.min_torso_height) | (up_z < jnp.cos(env.max_tilt))
+                | (m.fall_contact > 0))
+        return fell | (m.knee_contact > 0) if env.fall_on_knee_contact else fell
 
     def _reset(self, rng: jax.Array, k_c: jax.Array, task: jax.Array) -> State:
         robot = self.robot
@@ -363,6 +364,7 @@ class A1Env(Env):
         metrics.update({k: jnp.zeros(()) for k in ("reward/total",
             "episode/done", "episode/fell", "episode/return", "episode/length",
             "velocity/tracked", "velocity/forward", "velocity/yaw_rate", "torso/x", "torso/y",
+            "contact/knee", "contact/penetration",
             *(f"velocity/error_{axis}" for axis in tasks.COMMAND_AXES))})
         return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 

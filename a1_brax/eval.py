@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a1_brax import checkpoint, networks as nets, rewards, symmetry, tasks
-from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
+from a1_brax.config import ROBOTS, Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.env import A1Env, make_env
 
 PAPER_TABLE3 = {  # mean, std (the paper's Table 3)
@@ -96,7 +96,9 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
 
     Returns per-episode numpy arrays: return, discounted_return, steps, fell, distance_x,
     distance_y, mean tracked velocity, mean absolute tracking error per command axis
-    (`tracking_error_vx`, `_vy`, `_wz`), and per-term reward sums. `commands` (num_episodes,)
+    (`tracking_error_vx`, `_vy`, `_wz`), per-term reward sums, the deepest penetration of a
+    non-foot geom below the floor (`max_penetration`, m) and the steps with a knee on the floor
+    (`knee_steps`). `commands` (num_episodes,)
     or (num_episodes, 3) replaces the sampled first commands.
     """
     cfg = env.cfg
@@ -113,6 +115,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
         acc = {
             "alive": jnp.ones(num_episodes, bool), "return": zeros, "discounted_return": zeros,
             "steps": zeros, "fell": zeros, "tracked_velocity_sum": zeros,
+            "max_penetration": zeros, "knee_steps": zeros,
             "x": start_xy[:, 0], "y": start_xy[:, 1],
             **{f"reward/{k}": zeros for k in rewards.TERMS},
             **{f"error_sum_{axis}": zeros for axis in tasks.COMMAND_AXES},
@@ -131,6 +134,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
             new["steps"] = acc["steps"] + a
             new["fell"] = jnp.where(alive, state.metrics["episode/fell"], acc["fell"])
             new["tracked_velocity_sum"] = acc["tracked_velocity_sum"] + a * state.metrics["velocity/tracked"]
+            new["max_penetration"] = jnp.maximum(acc["max_penetration"], a * state.metrics["contact/penetration"])
+            new["knee_steps"] = acc["knee_steps"] + a * state.metrics["contact/knee"]
             new["x"] = jnp.where(alive, state.metrics["torso/x"], acc["x"])
             new["y"] = jnp.where(alive, state.metrics["torso/y"], acc["y"])
             for k in rewards.TERMS:
@@ -178,6 +183,7 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
     path_length = np.abs(episodes["mean_tracked_velocity"]) * steps * cfg.env.ctrl_dt
     return {
         "task": cfg.task.name,
+        "robot": cfg.env.robot,
         "engine": engine,
         "episodes": int(steps.shape[0]),
         "discounted_return": mean_std(episodes["discounted_return"]),
@@ -190,6 +196,9 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
         "desired_velocity": float(cfg.task.desired_speed) if cfg.task.kind in ("linear", "turn") else None,
         "tracked_velocity": mean_std(episodes["mean_tracked_velocity"]),
         "tracking_error": {axis: mean_std(episodes[f"tracking_error_{axis}"]) for axis in tasks.COMMAND_AXES},
+        # m: each episode's deepest point of a non-foot geom below the floor; the worst episode
+        "max_penetration": {**mean_std(episodes["max_penetration"]), "max": float(np.max(episodes["max_penetration"]))},
+        "knee_contact_fraction": float(np.sum(episodes["knee_steps"]) / max(np.sum(steps), 1)),
         "distance_x": mean_std(episodes["distance_x"]),
         # m from the start to the end, straight; over the path's length (the tracked speed x the
         # episode's time), the straightness of a linear task's walk: 1 straight, near 0 circling
@@ -201,23 +210,24 @@ def summarize(cfg: Config, episodes: dict, engine: str) -> dict:
 
 
 def markdown_rows(rows: list[dict], compare_paper: bool) -> str:
-    lines = ["| task | engine | episodes | discounted return | return | steps | falls | arena exits "
-             "| tracked velocity | abs. error V_x / V_y / W_z |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| task | robot | engine | episodes | discounted return | return | steps | falls | arena exits "
+             "| tracked velocity | abs. error V_x / V_y / W_z | deepest non-foot point (mm) | knee on floor |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda d, p=0: f"{d['mean']:.{p}f} ± {d['std']:.{p}f}"
     for r in rows:
         errors = " / ".join(f"{r['tracking_error'][axis]['mean']:.2f}" for axis in tasks.COMMAND_AXES)
         task = f"{r['task']} (3-vector command)" if r["command_obs"] == "vector" else r["task"]  # omni_on_task
         task += " (mirror image)" if r.get("mirrored") else ""
-        lines.append(f"| {task} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
+        lines.append(f"| {task} | {r['robot']} | {r['engine']} | {r['episodes']} | {fmt(r['discounted_return'])} | "
                      f"{fmt(r['return'])} | {fmt(r['steps'])} | {r['falls']} | {r.get('arena_exits', '-')} "
                      f"| {fmt(r['tracked_velocity'], 2)} "
-                     f"| {errors} |")
+                     f"| {errors} | {1000 * r['max_penetration']['max']:.1f} "
+                     f"| {100 * r['knee_contact_fraction']:.1f} % |")
     for task in dict.fromkeys(r["task"] for r in rows):
         paper = PAPER_TABLE3.get(task)
         if compare_paper and paper:
-            lines.append(f"| {task} | paper (Raisim) | 100 | {paper['return'][0]} ± {paper['return'][1]} | "
-                         f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - | - | - |")
+            lines.append(f"| {task} | - | paper (Raisim) | 100 | {paper['return'][0]} ± {paper['return'][1]} | "
+                         f"- | {paper['steps'][0]} ± {paper['steps'][1]} | - | - | - | - | - | - |")
     return "\n".join(lines) + "\n"
 
 
@@ -283,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video", type=Path, default=None, help="render one episode to FILE (.mp4 or .gif)")
     parser.add_argument("--video-steps", type=int, default=500)
     parser.add_argument("--compare-paper", action="store_true")
+    parser.add_argument("--robot", choices=ROBOTS, default=None,
+                        help="evaluate on this robot model instead of the one the policy was trained on "
+                        "(the same as --set env.robot=ROBOT)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override the saved config, e.g. --set env.episode_length=1000")
     parser.add_argument("--mirror", action="store_true",
@@ -294,8 +307,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.task is not None and args.task not in available_tasks():
             raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
-        cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, parse_overrides(args.overrides),
-                                                 args.step, args.mirror)
+        overrides = parse_overrides(args.overrides)
+        if args.robot is not None:
+            overrides["env.robot"] = args.robot
+        cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, overrides, args.step, args.mirror)
         if args.sweep_speeds and cfg.task.kind != "speed":  # before the rollouts, not after
             raise ConfigError(f"--sweep-speeds needs the forward_speed task, not '{cfg.task.name}'")
     except (ConfigError, checkpoint.CheckpointError) as err:
@@ -306,7 +321,8 @@ def main(argv: list[str] | None = None) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
     seen_as += " (the policy's mirror image)" if args.mirror else ""
-    print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on {jax.devices()[0]}: "
+    print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on robot {cfg.env.robot}, "
+          f"{jax.devices()[0]}: "
           f"{args.episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
     rows = []
     if args.engine in ("mjx", "both"):

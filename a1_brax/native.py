@@ -1,6 +1,7 @@
 """The same episodes in native MuJoCo (the C engine, on the CPU) instead of MJX.
 
-Physics runs in `mujoco.mj_step`, one `MjData` (and one randomised `MjModel`) per episode; the
+Physics runs in `mujoco.mj_step` at MuJoCo's default, converged solver settings
+(`converge_solver`), one `MjData` (and one randomised `MjModel`) per episode; the
 PD law, pushes, observation, reward terms, episode end and command redraws (omni) are the
 environment's own (`A1Env.transition`, jitted and vmapped over episodes), fed with measurements
 read off the native data the way `robot.measure` reads them off `mjx.Data`. So a policy that only works through MJX
@@ -18,7 +19,18 @@ import numpy as np
 
 from a1_brax import randomization, rewards, tasks
 from a1_brax.env import A1Env
-from a1_brax.robot import CONTACT_FORCE_THRESHOLD, TORQUE_LIMIT, Measurements
+from a1_brax.robot import CONTACT_FORCE_THRESHOLD, TORQUE_LIMIT, Measurements, floor_clearance
+
+
+_MUJOCO_DEFAULTS = mujoco.MjModel.from_xml_string("<mujoco/>").opt
+
+
+def converge_solver(model: mujoco.MjModel) -> None:
+    """MuJoCo's default solver settings on `model` (100 Newton iterations, 50 line-search
+    iterations, tolerance 1e-8): the converged reference the evaluation runs a policy in, however
+    few iterations it was trained with."""
+    for field in ("iterations", "ls_iterations", "tolerance", "ls_tolerance"):
+        setattr(model.opt, field, getattr(_MUJOCO_DEFAULTS, field))
 
 
 def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> dict:
@@ -31,7 +43,6 @@ def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> di
     rot = rot.reshape(3, 3)
     foot_force = np.zeros((4, 3))
     foot_normal = np.zeros(4)
-    trunk_contact = 0.0
     wrench = np.zeros(6)
     for i in range(data.ncon):
         c = data.contact[i]
@@ -39,8 +50,6 @@ def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> di
         if robot.floor_geom not in (g0, g1):
             continue
         other = g1 if g0 == robot.floor_geom else g0
-        if other == robot.trunk_geom and c.dist < 0:
-            trunk_contact = 1.0
         hits = np.nonzero(robot.foot_geoms == other)[0]
         if hits.size:
             mujoco.mj_contactForce(model, data, i, wrench)
@@ -58,7 +67,9 @@ def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> di
         lin_vel=rot.T @ qvel[0:3], ang_vel=qvel[3:6], world_lin_vel=qvel[0:3],
         joint_pos=qpos[robot.qpos_adr], joint_vel=qvel[robot.qvel_adr],
         foot_force=foot_force, foot_contact=(foot_normal > CONTACT_FORCE_THRESHOLD).astype(np.float64),
-        foot_vel=foot_vel, foot_ang_vel=foot_ang_vel, trunk_contact=trunk_contact,
+        foot_vel=foot_vel, foot_ang_vel=foot_ang_vel,
+        **dict(zip(("fall_contact", "knee_contact", "penetration"), floor_clearance(
+            robot, data.geom_xpos, data.geom_xmat.reshape(-1, 3, 3), data.site_xpos[robot.foot_sites], xp=np))),
     )
 
 
@@ -98,6 +109,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
     models, datas = [], []
     for w in range(n):
         model = copy.deepcopy(robot.mj_model)
+        converge_solver(model)
         model.body_ipos[robot.trunk_body] += phys["com_offset"][w]
         model.geom_friction[:, 0] = phys["friction"][w]
         data = mujoco.MjData(model)
@@ -113,7 +125,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
 
     obs = np.asarray(state.obs)
     alive = np.ones(n, bool)
-    acc = {k: np.zeros(n) for k in ("return", "discounted_return", "steps", "fell", "tracked_velocity_sum")}
+    acc = {k: np.zeros(n) for k in ("return", "discounted_return", "steps", "fell", "tracked_velocity_sum",
+                                    "max_penetration", "knee_steps")}
     acc.update({f"reward/{k}": np.zeros(n) for k in rewards.TERMS})
     acc.update({f"error_sum_{axis}": np.zeros(n) for axis in tasks.COMMAND_AXES})
     start_xy = np.stack([d.qpos[:2].copy() for d in datas])
@@ -139,6 +152,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
         acc["discounted_return"] += a * gamma**t * out["reward"]
         acc["steps"] += a
         acc["tracked_velocity_sum"] += a * np.asarray(_tracked(env, m))
+        acc["max_penetration"] = np.maximum(acc["max_penetration"], a * np.asarray(m.penetration))
+        acc["knee_steps"] += a * np.asarray(m.knee_contact)
         errors = np.asarray(_errors(env, m, info["command"]))
         for k in rewards.TERMS:
             acc[f"reward/{k}"] += a * out["terms"][k]

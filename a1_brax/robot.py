@@ -17,10 +17,9 @@ import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import support as mjx_support
 
-from a1_brax.config import EnvConfig
+from a1_brax.config import ROBOTS, EnvConfig
 
-ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "a1"
-SCENE_XML = ASSET_DIR / "scene.xml"
+ASSET_DIR = Path(__file__).resolve().parent.parent / "assets"
 LEGS = ("FR", "FL", "RR", "RL")
 JOINTS = tuple(f"{leg}_{part}_joint" for leg in LEGS for part in ("hip", "thigh", "calf"))
 STANDING_POSE = np.array([0.0, 0.9, -1.8] * 4)  # rad, hip/thigh/calf per leg
@@ -33,14 +32,17 @@ SETTLE_SECONDS = 1.0  # s of native simulation that bring the standing robot to 
 class Robot:
     """The compiled A1 and the indices the environment needs, all found by name."""
 
+    name: str  # env.robot
     mj_model: mujoco.MjModel
     mjx_model: mjx.Model
     trunk_body: int
-    trunk_geom: int
     floor_geom: int
     foot_geoms: np.ndarray  # (4,) foot sphere geom ids
     foot_bodies: np.ndarray  # (4,) calf body ids (the foot is part of the calf)
     foot_sites: np.ndarray  # (4,) site ids at the foot centres
+    body_geoms: np.ndarray  # (n,) every robot geom but the feet, each of which collides with the floor
+    fall_geoms: np.ndarray  # (n,) bool over body_geoms: on the trunk or a hip body (the robot's body)
+    geom_leg: np.ndarray  # (n,) int over body_geoms: the leg (index into LEGS) of a geom, -1 on the trunk
     qpos_adr: np.ndarray  # (12,) qpos addresses of the leg joints
     qvel_adr: np.ndarray  # (12,) qvel addresses of the leg joints
     joint_lower: np.ndarray  # (12,) rad
@@ -71,12 +73,59 @@ def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names) -> np.ndarray:
     return np.array(ids)
 
 
+def scene_path(robot: str) -> Path:
+    """The MJCF scene (robot on a floor) of `env.robot`."""
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; known robots: {', '.join(ROBOTS)}")
+    return ASSET_DIR / robot / "scene.xml"
+
+
+def _adapt_menagerie(spec: mujoco.MjSpec) -> None:
+    """Menagerie's A1 in the project's conventions: its position servos (kp 100, and the joint
+    damping standing in for their velocity gain) become torque motors that the project's PD law
+    drives, so both robots take the same joint-position actions; its unnamed foot spheres get the
+    names and sites the measurements look up. Its joint damping, frictionloss, armature, soft
+    feet, elliptic cone and impratio stay as Menagerie has them (docs/MODEL.md)."""
+    for actuator in spec.actuators:
+        actuator.set_to_motor()
+        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    for leg in LEGS:
+        calf = spec.body(f"{leg}_calf")
+        feet = [g for g in calf.geoms if g.type == mujoco.mjtGeom.mjGEOM_SPHERE]
+        if len(feet) != 1:
+            raise ValueError(f"Menagerie A1: expected one foot sphere on {leg}_calf, found {len(feet)}")
+        feet[0].name = f"{leg}_foot"
+        calf.add_site(name=f"{leg}_foot", pos=feet[0].pos)
+
+
+def _floor_contacts_only(spec: mujoco.MjSpec) -> None:
+    """Every colliding robot geom touches the floor and nothing else (contype 0 / conaffinity 1,
+    the floor contype 1 / conaffinity 0): the only contact pairs are robot-vs-floor."""
+    for geom in spec.geoms:
+        if geom.name == "floor":
+            geom.contype, geom.conaffinity = 1, 0
+        elif geom.contype or geom.conaffinity:
+            geom.contype, geom.conaffinity = 0, 1
+
+
 def load_mj_model(env_cfg: EnvConfig) -> mujoco.MjModel:
-    """The native MuJoCo model with the config's physics options."""
-    model = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    """The native MuJoCo model of `env_cfg.robot` with the config's physics options."""
+    spec = mujoco.MjSpec.from_file(str(scene_path(env_cfg.robot)))
+    if env_cfg.robot == "menagerie_a1":
+        _adapt_menagerie(spec)
+    _floor_contacts_only(spec)
+    # MJX keeps, per contact dimension, the `max_contact_points` deepest robot-vs-floor contacts
+    # for the solver (native MuJoCo ignores it and keeps all): docs/MODEL.md, "Contacts".
+    spec.add_numeric(name="max_contact_points", data=[env_cfg.max_contact_points])
+    model = spec.compile()
     model.opt.timestep = env_cfg.sim_dt
     model.opt.iterations = env_cfg.solver_iterations
     model.opt.ls_iterations = env_cfg.ls_iterations
+    # Euler without implicit joint damping for every robot: cheaper in MJX, and it keeps
+    # Menagerie's impratio-100 contacts stable at the env's few solver iterations, where with
+    # implicit damping they diverge under pushes (docs/MODEL.md, "Solver").
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     # The PD law (Robot.pd_torque) clips to strength * TORQUE_LIMIT; MuJoCo must not clip again at
     # the XML's ctrlrange, or a motor strength > 1 would be capped at 33.5 N*m while the torque
     # and work rewards see the unclipped torque.
@@ -88,6 +137,7 @@ def _settle(model: mujoco.MjModel, robot_ids: dict, kp: float, kd: float) -> np.
     """Drops the robot in its standing pose onto the floor and lets it come to rest."""
     data = mujoco.MjData(model)
     qadr, vadr = robot_ids["qpos_adr"], robot_ids["qvel_adr"]
+    data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
     data.qpos[qadr] = STANDING_POSE
     mujoco.mj_kinematics(model, data)
     lowest_foot = min(data.site_xpos[s][2] for s in robot_ids["foot_sites"])
@@ -102,6 +152,19 @@ def _settle(model: mujoco.MjModel, robot_ids: dict, kp: float, kd: float) -> np.
     return qpos
 
 
+def _geom_ids(model: mujoco.MjModel, floor: int, feet: np.ndarray, trunk: int) -> dict:
+    """body_geoms (the robot's colliding geoms but the feet), fall_geoms (which of them are on the
+    trunk or a hip body) and geom_leg (the leg each is on, -1 on the trunk)."""
+    colliding = (model.geom_contype | model.geom_conaffinity) > 0
+    ids = np.array([g for g in range(model.ngeom) if colliding[g] and g != floor and g not in set(feet)])
+    leg_of_body = {int(_ids(model, mujoco.mjtObj.mjOBJ_BODY, [f"{leg}_{part}"])[0]): i
+                   for i, leg in enumerate(LEGS) for part in ("hip", "thigh", "calf")}
+    hips = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [f"{leg}_hip" for leg in LEGS])
+    bodies = model.geom_bodyid[ids]
+    return dict(body_geoms=ids, fall_geoms=np.isin(bodies, [trunk, *hips]),
+                geom_leg=np.array([leg_of_body.get(int(b), -1) for b in bodies]))
+
+
 @functools.lru_cache(maxsize=8)
 def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
     model = load_mj_model(env_cfg)
@@ -111,17 +174,21 @@ def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
         raise ValueError("A1 actuators do not drive the joints of the same name")
     if not np.array_equal(actuators, np.arange(12)):
         raise ValueError("A1 actuators must be declared in the order of JOINTS")
+    trunk = int(_ids(model, mujoco.mjtObj.mjOBJ_BODY, ["trunk"])[0])
+    floor = int(_ids(model, mujoco.mjtObj.mjOBJ_GEOM, ["floor"])[0])
+    feet = _ids(model, mujoco.mjtObj.mjOBJ_GEOM, [f"{leg}_foot" for leg in LEGS])
     ids = dict(
-        trunk_body=int(_ids(model, mujoco.mjtObj.mjOBJ_BODY, ["trunk"])[0]),
-        trunk_geom=int(_ids(model, mujoco.mjtObj.mjOBJ_GEOM, ["trunk_collision"])[0]),
-        floor_geom=int(_ids(model, mujoco.mjtObj.mjOBJ_GEOM, ["floor"])[0]),
-        foot_geoms=_ids(model, mujoco.mjtObj.mjOBJ_GEOM, [f"{leg}_foot" for leg in LEGS]),
+        trunk_body=trunk,
+        floor_geom=floor,
+        foot_geoms=feet,
         foot_bodies=_ids(model, mujoco.mjtObj.mjOBJ_BODY, [f"{leg}_calf" for leg in LEGS]),
         foot_sites=_ids(model, mujoco.mjtObj.mjOBJ_SITE, [f"{leg}_foot" for leg in LEGS]),
+        **_geom_ids(model, floor, feet, trunk),
         qpos_adr=model.jnt_qposadr[joints].copy(),
         qvel_adr=model.jnt_dofadr[joints].copy(),
     )
     return Robot(
+        name=env_cfg.robot,
         mj_model=model,
         mjx_model=mjx.put_model(model, impl="jax"),
         joint_lower=model.jnt_range[joints, 0].copy(),
@@ -135,7 +202,8 @@ def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
 
 
 def load_robot(env_cfg: EnvConfig) -> Robot:
-    """Loads (once per physics config) the A1 with the config's timestep, solver and gains."""
+    """Loads (once per physics config) the robot `env_cfg.robot` with the config's timestep,
+    solver and gains."""
     return _load_robot_cached(env_cfg)
 
 
@@ -181,7 +249,9 @@ class Measurements:
     foot_contact: jax.Array  # (4,) 1.0 where a foot's normal force exceeds the threshold
     foot_vel: jax.Array  # (4, 3) m/s, foot-centre linear velocity, world frame
     foot_ang_vel: jax.Array  # (4, 3) rad/s, foot (calf body) angular velocity, world frame
-    trunk_contact: jax.Array  # () 1.0 where the trunk box touches the floor
+    fall_contact: jax.Array  # () 1.0 where a trunk or hip geom reaches the floor
+    knee_contact: jax.Array  # () 1.0 where a thigh or calf geom (not a foot) reaches the floor
+    penetration: jax.Array  # () m, the deepest point of any non-foot geom below the floor (>= 0)
 
 
 def foot_contact_forces(robot: Robot, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
@@ -206,13 +276,58 @@ def foot_contact_forces(robot: Robot, data: mjx.Data) -> tuple[jax.Array, jax.Ar
     return foot_world, foot_normal
 
 
-def trunk_touches_floor(robot: Robot, data: mjx.Data) -> jax.Array:
-    contact = data._impl.contact
-    geom = contact.geom
-    is_pair = ((geom[:, 0] == robot.floor_geom) & (geom[:, 1] == robot.trunk_geom)) | (
-        (geom[:, 1] == robot.floor_geom) & (geom[:, 0] == robot.trunk_geom)
-    )
-    return jnp.any(is_pair & (contact.dist < 0.0)).astype(jnp.float32)
+FOOT_ZONE = 0.03  # m: a thigh or calf geom touching the floor this close to its foot's centre is the foot's contact
+
+
+def geom_lowest_point(xpos, xmat, geom_type: np.ndarray, geom_size: np.ndarray, xp=jnp):
+    """(n, 3) m, the lowest point of each primitive geom (sphere, capsule, cylinder, box,
+    ellipsoid), exactly, from its world position (n, 3) and orientation (n, 3, 3); `geom_type` and
+    `geom_size` are the model's (static). Where several points are lowest (a face or an edge
+    level) it is one of them. The floor is the plane z = 0, so a negative z is that geom's
+    penetration. `xp` is jax.numpy (MJX) or numpy (native MuJoCo)."""
+    down = xp.asarray([0.0, 0.0, -1.0])
+    size = xp.asarray(geom_size)
+    radius, half = size[:, :1], size[:, 1:2]
+    axis = xmat[..., :, 2]  # (n, 3): each geom's z axis in the world
+    toward_floor = -xp.sign(axis[..., 2:3])  # which end of a capsule or cylinder is lower
+    end = xpos + toward_floor * half * axis
+    across = down + axis[..., 2:3] * axis  # the part of "down" across a cylinder's axis
+    across_norm = xp.sqrt(xp.sum(across**2, axis=-1, keepdims=True))
+    rim = xp.where(across_norm > 1e-9, across / xp.maximum(across_norm, 1e-9), 0.0)
+    corner = xp.einsum("nij,nj->ni", xmat, -xp.sign(xmat[..., 2, :]) * size)
+    shape = xp.einsum("nij,nj,nkj->nik", xmat, size**2, xmat)  # ellipsoid: R S^2 R^T
+    reach = shape[..., :, 2] / xp.sqrt(xp.maximum(shape[..., 2, 2:3], 1e-12))
+    lowest = {
+        mujoco.mjtGeom.mjGEOM_SPHERE: xpos + radius * down,
+        mujoco.mjtGeom.mjGEOM_CAPSULE: end + radius * down,
+        mujoco.mjtGeom.mjGEOM_CYLINDER: end + radius * rim,
+        mujoco.mjtGeom.mjGEOM_BOX: xpos + corner,
+        mujoco.mjtGeom.mjGEOM_ELLIPSOID: xpos - reach,
+    }
+    unknown = set(int(t) for t in np.unique(geom_type)) - set(int(k) for k in lowest)
+    if unknown:
+        raise ValueError(f"geom types {sorted(unknown)} have no lowest-point formula")
+    out = xp.zeros_like(xpos)
+    for kind, point in lowest.items():
+        out = xp.where(xp.asarray(geom_type == kind)[:, None], point, out)
+    return out
+
+
+def floor_clearance(robot: Robot, geom_xpos, geom_xmat, foot_pos, xp=jnp):
+    """(fall_contact, knee_contact, penetration) of `Measurements` from the geoms' poses and the
+    feet's centres (4, 3): a trunk or hip geom on the floor is a fall contact; a thigh or calf geom
+    on the floor is a knee contact unless it touches within FOOT_ZONE of its own foot's centre
+    (Menagerie's lower calf ends inside its foot sphere and bears on the floor with it); the
+    penetration is the deepest point of any of them below the floor."""
+    g = robot.body_geoms
+    model = robot.mj_model
+    low = geom_lowest_point(geom_xpos[g], geom_xmat[g], model.geom_type[g], model.geom_size[g], xp)
+    touching = low[:, 2] <= 0.0
+    fall_geom = xp.asarray(robot.fall_geoms)
+    at_foot = xp.sqrt(xp.sum((low - foot_pos[xp.asarray(np.maximum(robot.geom_leg, 0))]) ** 2, axis=-1)) < FOOT_ZONE
+    fall = xp.any(touching & fall_geom)
+    knee = xp.any(touching & ~fall_geom & ~at_foot)
+    return fall.astype(xp.float32), knee.astype(xp.float32), xp.maximum(-xp.min(low[:, 2]), 0.0)
 
 
 def body_point_velocity(data: mjx.Data, model: mjx.Model, body: np.ndarray, point: jax.Array):
@@ -248,5 +363,7 @@ def measure(robot: Robot, data: mjx.Data) -> Measurements:
         foot_contact=(foot_normal > CONTACT_FORCE_THRESHOLD).astype(jnp.float32),
         foot_vel=foot_vel,
         foot_ang_vel=foot_ang_vel,
-        trunk_contact=trunk_touches_floor(robot, data),
+        **dict(zip(("fall_contact", "knee_contact", "penetration"),
+                   floor_clearance(robot, data.geom_xpos, data.geom_xmat.reshape(-1, 3, 3),
+                                   data.site_xpos[robot.foot_sites]))),
     )

@@ -275,7 +275,7 @@ def test_a_mirrored_policy_runs_on_the_mirror_task(tmp_path):
     assert evaluation.main(["--checkpoint", str(path), "--mirror", "--episodes", "2"]) == 0
     out = tmp_path / "eval-mirrored"  # not the policy's own eval/ folder
     assert json.loads((out / "turn_ccw.json").read_text())["rows"][0]["mirrored"] is True
-    assert "| turn_ccw (mirror image) | mjx |" in (out / "turn_ccw.md").read_text()
+    assert "| turn_ccw (mirror image) | a1 | mjx |" in (out / "turn_ccw.md").read_text()
 
 
 def test_forward_and_omni_mirror_onto_themselves(tiny_forward, tiny_omni):

@@ -54,8 +54,11 @@ def test_total_mass(robot):
 def test_ids_found_by_name(robot):
     m = robot.mj_model
     assert m.body(robot.trunk_body).name == "trunk"
-    assert m.geom(robot.trunk_geom).name == "trunk_collision"
     assert m.geom(robot.floor_geom).name == "floor"
+    # Every colliding geom but the feet and the floor, the trunk's and the hips' marked as the body.
+    names = {m.geom(g).name: bool(f) for g, f in zip(robot.body_geoms, robot.fall_geoms)}
+    assert names == {"trunk": True, **{f"{leg}_{part}": part == "hip" for leg in LEGS
+                                        for part in ("hip", "thigh", "calf")}}
     for i, leg in enumerate(LEGS):
         assert m.geom(robot.foot_geoms[i]).name == f"{leg}_foot"
         assert m.site(robot.foot_sites[i]).name == f"{leg}_foot"
@@ -125,7 +128,8 @@ def test_measure_on_settled(robot, settled):
     data, _ = settled
     m = jax.jit(lambda x: R.measure(robot, x))(data)
     np.testing.assert_array_equal(np.asarray(m.foot_contact), 1.0)
-    assert float(m.trunk_contact) == 0.0
+    assert float(m.fall_contact) == 0.0 and float(m.knee_contact) == 0.0
+    assert float(m.penetration) == 0.0
     assert float(m.torso_height) == pytest.approx(robot.stand_height, abs=1e-6)
     np.testing.assert_allclose(np.asarray(m.torso_rotmat) @ np.asarray(m.torso_rotmat).T, np.eye(3), atol=1e-5)
 
