@@ -105,6 +105,20 @@ class RandomizationConfig:
     push_torque_prob: float
     push_duration: float
     push_follows_curriculum: bool
+    # Beyond the paper (configs/profiles/robust.toml, docs/ROBUST.md): each [] (or 0) is off, the
+    # model's own value. Each on range is a draw d ~ U(low, high), applied as
+    # nominal + k_c * (d - nominal) with the model's value as the nominal (1 for the scales).
+    mass_scale_range: tuple[float, ...]  # every body's mass and inertia x d
+    link_com_range: float  # m, per axis: every body's COM moved by k_c * U(-r, r)
+    joint_damping_range: tuple[float, ...]  # N*m*s/rad, the leg joints' (one draw a world)
+    joint_frictionloss_range: tuple[float, ...]  # N*m, likewise; low > 0 (_check_robust_ranges)
+    joint_armature_range: tuple[float, ...]  # kg*m^2, likewise
+    kp_scale_range: tuple[float, ...]  # the PD law's kp x d, per joint
+    kd_scale_range: tuple[float, ...]  # the PD law's kd x d, per joint
+    latency_range: tuple[float, ...]  # s, multiples of env.sim_dt up to env.ctrl_dt
+    contact_timeconst_range: tuple[float, ...]  # s, every geom's solref time constant
+    # every geom's solimp (dmin, dmax, width), drawn on the segment between two ends
+    contact_solimp_range: tuple[tuple[float, ...], ...]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -260,6 +274,7 @@ POSITIVE = (
 NON_NEGATIVE = (
     "env.kd", "env.init_joint_noise", "ppo.value_loss_coef", "ppo.entropy_coef",
     "randomization.com_range", "randomization.push_force", "randomization.push_torque",
+    "randomization.link_com_range",
     *(f"env.obs_noise.{f.name}" for f in dataclasses.fields(ObsNoiseConfig)),
 )
 UNIT_INTERVAL = (
@@ -418,6 +433,7 @@ def _check(cfg: Config) -> None:
         low, high = getattr(cfg.randomization, key)
         if not 0.0 <= low <= high:
             raise ConfigError(f"config key 'randomization.{key}' must be [low, high] with 0 <= low <= high, got {[low, high]}")
+    _check_robust_ranges(cfg)
     if cfg.train.checkpoint_every % cfg.train.updates_per_call:
         raise ConfigError(f"config key 'train.checkpoint_every' ({cfg.train.checkpoint_every}) must be a multiple of "
                           f"'train.updates_per_call' ({cfg.train.updates_per_call}): checkpoints are taken between chunks")
@@ -428,6 +444,45 @@ def _check(cfg: Config) -> None:
         if not low <= high:
             raise ConfigError(f"config key 'task.command_ranges.{axis}' must be [low, high] with low <= high, "
                               f"got {[low, high]}")
+
+
+def _check_robust_ranges(cfg: Config) -> None:
+    """The ranges beyond the paper: each [] (off) or [low, high], finite, ordered, low allowed."""
+    rnd, env = cfg.randomization, cfg.env
+    # key: (smallest low, whether low must exceed it, the reason)
+    least_low = {
+        "mass_scale_range": (0.0, True, "a scale"),
+        "joint_damping_range": (0.0, False, "a damping"),
+        # MJX builds a joint's frictionloss constraint at put_model only where the model has
+        # frictionloss > 0, and treats a zero bound there as a velocity constraint.
+        "joint_frictionloss_range": (0.0, True, "MJX needs a frictionloss > 0"),
+        "joint_armature_range": (0.0, False, "an inertia"),
+        "kp_scale_range": (0.0, True, "a scale"),
+        "kd_scale_range": (0.0, True, "a scale"),
+        "latency_range": (0.0, False, "a delay"),
+        # MuJoCo raises a smaller time constant to 2 sim_dt (its `refsafe`).
+        "contact_timeconst_range": (2 * env.sim_dt, False, "2 * env.sim_dt"),
+    }
+    for key, (least, strict, why) in least_low.items():
+        bounds = getattr(rnd, key)
+        if not bounds:
+            continue
+        ok = len(bounds) == 2 and bounds[0] <= bounds[1]
+        ok = ok and (bounds[0] > least if strict else bounds[0] >= least - 1e-12)
+        if not ok:
+            raise ConfigError(f"config key 'randomization.{key}' must be [] (off) or [low, high] with "
+                              f"{least:g} {'<' if strict else '<='} low <= high ({why}), got {list(bounds)}")
+    if rnd.latency_range:
+        steps = [b / env.sim_dt for b in rnd.latency_range]
+        if any(abs(s - round(s)) > 1e-6 for s in steps) or rnd.latency_range[1] > env.ctrl_dt + 1e-9:
+            raise ConfigError(f"config key 'randomization.latency_range' must be whole multiples of env.sim_dt "
+                              f"({env.sim_dt} s) up to env.ctrl_dt ({env.ctrl_dt} s), got {list(rnd.latency_range)}")
+    ends = rnd.contact_solimp_range
+    if ends and (len(ends) != 2 or any(len(e) != 3 or not (0.0 < e[0] <= 1.0 and 0.0 < e[1] <= 1.0 and e[2] > 0.0)
+                                        for e in ends)):
+        raise ConfigError(f"config key 'randomization.contact_solimp_range' must be [] (off) or two ends "
+                          f"[[dmin, dmax, width], [dmin, dmax, width]] with 0 < dmin, dmax <= 1 and width > 0 (m), "
+                          f"got {[list(e) for e in ends]}")
 
 
 def _profile_layers(profile: str, seen: tuple[str, ...] = ()) -> list[dict[str, Any]]:

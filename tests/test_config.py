@@ -172,6 +172,28 @@ def test_wrong_type(key, value, words):
         ({"train.checkpoint_every": 10}, "train.checkpoint_every"),  # not a multiple of updates_per_call (50)
         ({"task.name": "nonsense"}, "task.name"),
         ({"ppo.network_dtype": "float16"}, "ppo.network_dtype"),
+        # the ranges beyond the paper: [] or [low, high], ordered, non-negative, with their own lows
+        ({"randomization.mass_scale_range": [1.1, 0.9]}, "randomization.mass_scale_range"),
+        ({"randomization.mass_scale_range": [0.0, 1.1]}, "randomization.mass_scale_range"),
+        ({"randomization.mass_scale_range": [0.9]}, "randomization.mass_scale_range"),
+        ({"randomization.mass_scale_range": [0.9, float("inf")]}, "randomization.mass_scale_range"),
+        ({"randomization.link_com_range": -0.001}, "randomization.link_com_range"),
+        ({"randomization.joint_damping_range": [-0.1, 1.0]}, "randomization.joint_damping_range"),
+        ({"randomization.joint_frictionloss_range": [0.0, 0.4]}, "randomization.joint_frictionloss_range"),
+        ({"randomization.joint_armature_range": [0.02, 0.01]}, "randomization.joint_armature_range"),
+        ({"randomization.kp_scale_range": [-0.8, 1.2]}, "randomization.kp_scale_range"),
+        ({"randomization.kd_scale_range": [1.2, 0.8]}, "randomization.kd_scale_range"),
+        ({"randomization.latency_range": [0.0, 0.0075]}, "randomization.latency_range"),  # 1.5 substeps
+        ({"randomization.latency_range": [0.0, 0.015]}, "randomization.latency_range"),  # > ctrl_dt
+        ({"randomization.latency_range": [-0.005, 0.005]}, "randomization.latency_range"),
+        ({"randomization.contact_timeconst_range": [0.005, 0.03]}, "randomization.contact_timeconst_range"),  # < 2 sim_dt
+        ({"randomization.contact_solimp_range": [[0.9, 0.95, 0.001]]}, "randomization.contact_solimp_range"),
+        ({"randomization.contact_solimp_range": [[0.9, 0.95, 0.001], [0.0, 1.0, 0.03]]},
+         "randomization.contact_solimp_range"),
+        ({"randomization.contact_solimp_range": [[0.9, 1.5, 0.001], [0.1, 1.0, 0.03]]},
+         "randomization.contact_solimp_range"),
+        ({"randomization.contact_solimp_range": [[0.9, 0.95, 0.0], [0.1, 1.0, 0.03]]},
+         "randomization.contact_solimp_range"),
     ],
 )
 def test_value_checks(overrides, key):
