@@ -11,8 +11,9 @@ world lives in `state.info`:
   command        () desired speed V^ (m/s) or W^ (rad/s) of the episode; omni: (3,) the command
                  (V_x^, V_y^, W_z^) (m/s, m/s, rad/s), redrawn every `task.resample_every` steps
   initial_height () h0, torso height at the episode's start (m)
-  last_target    (12,) the joint-position targets of the last action (rad), for inspection: the
-                 step itself needs only the new action's
+  last_target    (12,) the joint-position targets of the last action (rad); with an action
+                 latency (randomization.latency_range), the PD law's target for the first
+                 `latency` substeps of the next step
   prev_joint_pos (12,) joint positions one control step ago (rad)
   prev_foot_force (4, 3) foot contact forces one control step ago (N)
   rand_*         unit variates of the world's domain randomisation (randomization.py)
@@ -69,6 +70,7 @@ class A1Env(Env):
         self.cfg = cfg
         self.tasks = tuple(task_set) if task_set else (cfg.task,)
         self.robot: Robot = load_robot(cfg.env)
+        randomization.check_model(self.robot, cfg.randomization)
         constants = [self._obs_constants(t) for t in self.tasks]
         check_task_set(self.tasks, constants)
         self._obs_mean, self._obs_std, self._obs_noise = constants[0]
@@ -122,10 +124,8 @@ class A1Env(Env):
         info = state.info
         k_c = info["k_c"]
         rng, push_rng, noise_rng, reset_rng = jax.random.split(info["rng"], 4)
-        phys = randomization.physical_values(info, k_c, cfg.randomization)
-        model = randomization.randomized_model(
-            robot.mjx_model, robot.trunk_body, phys["com_offset"], phys["friction"]
-        )
+        phys = randomization.physical_values(info, k_c, cfg.randomization, robot)
+        model = randomization.randomized_model(robot.mjx_model, robot, phys)
         target = self._action_to_target(action)
         push = randomization.sample_push(push_rng, k_c, cfg.randomization)
 
@@ -136,7 +136,11 @@ class A1Env(Env):
         torque = jnp.zeros(12)
         push_substeps, push_scale = randomization.push_profile(cfg.randomization, cfg.env.sim_dt)
         for substep in range(cfg.env.substeps):
-            torque = robot.pd_torque(target, data.qpos, data.qvel, phys["motor_strength"])
+            # With a latency of L substeps, the previous action's target acts for the first L.
+            acting = (target if "latency" not in phys
+                      else jnp.where(substep < phys["latency"], info["last_target"], target))
+            torque = robot.pd_torque(acting, data.qpos, data.qvel, phys["motor_strength"],
+                                     phys.get("kp"), phys.get("kd"))
             wrench = push_scale * push if substep < push_substeps else jnp.zeros(6)
             xfrc = jnp.zeros_like(data.xfrc_applied).at[robot.trunk_body].set(wrench)
             data = mjx.step(model, data.replace(ctrl=torque, xfrc_applied=xfrc))
@@ -357,7 +361,7 @@ class A1Env(Env):
             "episode_return": jnp.zeros(()),
             "truncation": jnp.zeros(()),
             "final_obs": obs,
-            **randomization.sample_draws(k_rand),
+            **randomization.sample_draws(k_rand, self.cfg.randomization, robot.mj_model.nbody),
         }
         metrics = {f"reward/{k}": jnp.zeros(()) for k in rewards.TERMS}
         metrics.update({k: jnp.zeros(()) for k in ("reward/total",

@@ -63,14 +63,19 @@ def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> di
 
 
 def physics_step(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData, target: np.ndarray,
-                 strength: np.ndarray, push: np.ndarray) -> np.ndarray:
+                 strength: np.ndarray, push: np.ndarray, kp=None, kd=None, latency: int = 0,
+                 previous: np.ndarray | None = None) -> np.ndarray:
     """One control step of native physics (the env's substeps, PD law and push); returns the
-    torque (12,) of the last substep."""
+    torque (12,) of the last substep. kp, kd: the world's gains (default the robot's); the
+    previous action's target acts for the first `latency` substeps, as in `A1Env.step`."""
     robot = env.robot
+    kp = robot.kp if kp is None else kp
+    kd = robot.kd if kd is None else kd
     tau = np.zeros(12)
     push_substeps, push_scale = randomization.push_profile(env.cfg.randomization, env.cfg.env.sim_dt)
     for sub in range(env.cfg.env.substeps):
-        pd = robot.kp * (target - data.qpos[robot.qpos_adr]) - robot.kd * data.qvel[robot.qvel_adr]
+        acting = previous if sub < latency else target
+        pd = kp * (acting - data.qpos[robot.qpos_adr]) - kd * data.qvel[robot.qvel_adr]
         tau = strength * np.clip(pd, -TORQUE_LIMIT, TORQUE_LIMIT)
         data.ctrl[:] = tau
         data.xfrc_applied[:] = 0.0
@@ -94,12 +99,12 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
     k_reset, k_run = jax.random.split(jax.random.PRNGKey(seed))
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(k_reset, n))
     info = jax.device_get({**state.info, "k_c": np.ones(n, np.float32)})
-    phys = jax.device_get(jax.vmap(lambda i: randomization.physical_values(i, jnp.ones(()), cfg.randomization))(info))
+    phys = jax.device_get(jax.vmap(
+        lambda i: randomization.physical_values(i, jnp.ones(()), cfg.randomization, robot))(info))
     models, datas = [], []
     for w in range(n):
-        model = copy.deepcopy(robot.mj_model)
-        model.body_ipos[robot.trunk_body] += phys["com_offset"][w]
-        model.geom_friction[:, 0] = phys["friction"][w]
+        model = randomization.randomized_model(
+            copy.deepcopy(robot.mj_model), robot, {k: v[w] for k, v in phys.items()})
         data = mujoco.MjData(model)
         data.qpos[:] = np.asarray(state.pipeline_state.qpos[w])
         mujoco.mj_forward(model, data)
@@ -120,6 +125,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
     last_xy = start_xy.copy()
     rng = k_run
     strength = phys["motor_strength"]
+    gains = [{k: phys[k][w] for k in ("kp", "kd", "latency") if k in phys} for w in range(n)]
+    previous = np.asarray(info["last_target"])
     for t in range(cfg.env.episode_length):
         rng, k_push, k_noise = jax.random.split(rng, 3)
         target = np.asarray(to_target(policy_fn(jnp.asarray(obs))))
@@ -127,8 +134,10 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
         prev_q, torques = [], []
         for w in range(n):
             prev_q.append(datas[w].qpos[robot.qpos_adr].copy())
-            tau = physics_step(env, models[w], datas[w], target[w], strength[w], push[w]) if alive[w] else np.zeros(12)
+            tau = (physics_step(env, models[w], datas[w], target[w], strength[w], push[w],
+                                previous=previous[w], **gains[w]) if alive[w] else np.zeros(12))
             torques.append(tau)
+        previous = target
         m = _stack([measure_native(env, models[w], datas[w]) for w in range(n)])
         finite = jnp.asarray([np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() for d in datas])
         out = jax.device_get(transition(

@@ -55,11 +55,14 @@ class Robot:
         """m, the torso height of the settled standing robot."""
         return float(self.settled_qpos[2])
 
-    def pd_torque(self, target, qpos, qvel, strength=1.0):
-        """Joint torques (12,) of the PD law, motor strength applied, clipped to the limit."""
+    def pd_torque(self, target, qpos, qvel, strength=1.0, kp=None, kd=None):
+        """Joint torques (12,) of the PD law, motor strength applied, clipped to the limit; kp, kd
+        (scalars or (12,)) are the robot's unless given (a world's randomised gains)."""
         q = qpos[self.qpos_adr]
         qd = qvel[self.qvel_adr]
-        tau = self.kp * (target - q) - self.kd * qd
+        kp = self.kp if kp is None else kp
+        kd = self.kd if kd is None else kd
+        tau = kp * (target - q) - kd * qd
         return strength * jnp.clip(tau, -TORQUE_LIMIT, TORQUE_LIMIT)
 
 

@@ -355,6 +355,41 @@ def test_with_overrides():
         with_overrides(cfg, {"curriculum.schedule": "cubic"})
 
 
+def test_the_robust_randomisation_is_off_in_the_paper_configuration():
+    rnd = load_config("forward", profile="paper").randomization
+    assert rnd == load_config("forward").randomization
+    off = ("mass_scale_range", "joint_damping_range", "joint_frictionloss_range", "joint_armature_range",
+           "kp_scale_range", "kd_scale_range", "latency_range", "contact_timeconst_range",
+           "contact_solimp_range")
+    assert all(getattr(rnd, key) == () for key in off) and rnd.link_com_range == 0.0
+
+
+def test_robust_profile_is_fast_with_the_robust_ranges():
+    """`robust` extends `fast` (one profile a run) and changes only [randomization]'s new keys;
+    the paper's ranges and pushes stay; its ranges are those docs/ROBUST.md gives."""
+    fast, robust = load_config("turn_cw", profile="fast"), load_config("turn_cw", profile="robust")
+    assert dataclasses.replace(robust, randomization=fast.randomization) == fast
+    new, old = robust.randomization, fast.randomization
+    paper_keys = ("enabled", "com_range", "friction_range", "motor_strength_range", "push_force",
+                  "push_force_prob", "push_torque", "push_torque_prob", "push_duration",
+                  "push_follows_curriculum")
+    assert all(getattr(new, k) == getattr(old, k) for k in paper_keys)
+    assert new.mass_scale_range == (0.9, 1.1) and new.link_com_range == 0.005
+    assert new.joint_damping_range == (0.0, 2.5) and new.joint_frictionloss_range == (0.05, 0.4)
+    assert new.joint_armature_range == (0.005, 0.02)
+    assert new.kp_scale_range == new.kd_scale_range == (0.8, 1.2)
+    assert new.latency_range == (0.0, 0.01) and new.contact_timeconst_range == (0.01, 0.03)
+    assert new.contact_solimp_range == ((0.9, 0.95, 0.001), (0.015, 1.0, 0.031))
+    # The ranges bracket both A1 models' values: MuJoCo's default contact (0.02 s, solimp
+    # 0.9 0.95 0.001) and Menagerie's feet (solimp 0.015 1 0.031), damping 0.01 to 2.
+    assert new.joint_damping_range[0] <= 0.01 and new.joint_damping_range[1] >= 2.0
+    assert new.joint_frictionloss_range[0] <= 0.2 <= new.joint_frictionloss_range[1]
+    assert new.joint_armature_range[0] <= 0.01 <= new.joint_armature_range[1]
+    assert new.contact_timeconst_range[0] <= 0.02 <= new.contact_timeconst_range[1]
+    # Saved with a run and read back, the nested solimp ends survive.
+    assert config_from_dict(json.loads(json.dumps(robust.to_dict()))) == robust
+
+
 def test_fast_long_is_the_fast_profile_with_twice_the_updates():
     fast, long = load_config("turn_cw", profile="fast"), load_config("turn_cw", profile="fast-long")
     assert long.train.num_updates == 2 * fast.train.num_updates == 800
