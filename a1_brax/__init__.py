@@ -3,6 +3,8 @@
 Public entry points: `load_config(task, overrides, profile)` and `make_env(cfg)`.
 """
 
+__version__ = "0.2.0"  # the one source of the version (pyproject.toml reads it)
+
 import contextlib
 import ctypes.util
 import io
@@ -19,4 +21,4 @@ with contextlib.redirect_stdout(io.StringIO()):  # mjx prints a note when its op
 from a1_brax.config import ConfigError, available_tasks, load_config
 from a1_brax.env import A1Env, make_env
 
-__all__ = ["A1Env", "ConfigError", "available_tasks", "load_config", "make_env"]
+__all__ = ["__version__", "A1Env", "ConfigError", "available_tasks", "load_config", "make_env"]

@@ -17,7 +17,7 @@ The lanes must share everything but the task and the seed (ConfigError otherwise
 tasks must observe alike (`env.check_task_set`): the four 49-dim paper tasks batch together,
 forward_speed with its own seeds. One device (the lanes are the batch).
 
-    python -m a1_brax.batch --tasks forward backward turn_cw turn_ccw --profile paper
+    a1-batch --tasks forward backward turn_cw turn_ccw --profile paper    (or python -m a1_brax.batch ...)
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import checkpoint, host
+from a1_brax import __version__, checkpoint, host
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.logger import MetricsLogger, truncate_metrics
 from a1_brax.train import (
@@ -228,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--time-limit", type=float, default=0.0, metavar="SECONDS",
                         help="checkpoint and stop before this many seconds have passed (0: none)")
     add_run_arguments(parser, "env.num_worlds=100")
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     try:
         overrides = parse_overrides(args.overrides)

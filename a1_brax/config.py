@@ -16,7 +16,9 @@ import typing
 from pathlib import Path
 from typing import Any, Mapping
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+from a1_brax import resources
+
+CONFIG_DIR = resources.config_dir()
 
 
 class ConfigError(ValueError):

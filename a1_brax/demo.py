@@ -1,7 +1,7 @@
 """The README's first command: a trained A1 policy evaluated with the paper's metrics, a video
 and plots, on whatever machine this is (CPU included).
 
-    python -m a1_brax.demo --task forward [--episodes 20] [--out demo/]
+    a1-demo --task forward [--episodes 20] [--out demo/]    (or python -m a1_brax.demo ...)
 
 Uses the shipped policy `policies/<task>.msgpack` when there is one; otherwise it first trains
 a short run with the `cpu` profile (a few minutes on a CPU; that robot does not walk yet).
@@ -14,11 +14,10 @@ import shutil
 import sys
 from pathlib import Path
 
+from a1_brax import __version__, resources
 from a1_brax import eval as evaluation
 from a1_brax.config import ConfigError, available_tasks, load_config
 from a1_brax.logger import read_jsonl
-
-POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,16 +25,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task", default="forward", help=f"one of: {', '.join(available_tasks())}")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("demo"))
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     if args.task not in available_tasks():
         print(f"error: unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}", file=sys.stderr)
         return 2
     out = args.out / args.task
     out.mkdir(parents=True, exist_ok=True)
-    policy = POLICY_DIR / f"{args.task}.msgpack"
+    policy = resources.shipped_policy(args.task)
     if policy.is_file():
         print(f"using the shipped policy {policy}", flush=True)
-        curves = POLICY_DIR / f"{args.task}.metrics.jsonl.gz"
+        curves = policy.with_name(f"{args.task}.metrics.jsonl.gz")
     else:
         from a1_brax import train
 

@@ -18,7 +18,7 @@ the whole `DistillState`, policy.msgpack, policies/<n>.msgpack), so `--resume`, 
 `navigate`, `export` and `train.init_policy` (PPO fine-tuning) all take it. The student's log-std
 is the teachers' mean log-std, not trained. One device.
 
-    python -m a1_brax.distill --profile distill --run-dir runs/omni-distill
+    a1-distill --profile distill --run-dir runs/omni-distill    (or python -m a1_brax.distill ...)
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ import optax
 from brax.envs.base import State
 from flax import struct
 
-from a1_brax import checkpoint, host, tasks
+from a1_brax import __version__, checkpoint, host, resources, tasks
 from a1_brax import networks as nets
-from a1_brax.config import CONFIG_DIR, Config, ConfigError, TaskConfig
+from a1_brax.config import Config, ConfigError, TaskConfig
 from a1_brax.env import A1Env, make_env
 from a1_brax.logger import MetricsLogger
 from a1_brax.train import (
@@ -72,20 +72,11 @@ class DistillState:
     update: jax.Array  # () int32, iterations done
 
 
-def _resolve(path: str) -> Path:
-    """A teacher file: as given, or else relative to the repository (the default teachers are
-    `policies/...`, which a notebook in experiments/ must find too)."""
-    given = Path(path)
-    if given.is_file() or given.is_absolute():
-        return given
-    return CONFIG_DIR.parent / given if (CONFIG_DIR.parent / given).is_file() else given
-
-
 def load_teachers(cfg: Config) -> tuple[Teacher, ...]:
     """The `distill.teachers` policies, checked against the student's config."""
     teachers = []
     for path in cfg.distill.teachers:
-        found = _resolve(path)
+        found = resources.policy_path(path)  # the default teachers are the shipped policies/...
         if not found.is_file():
             raise checkpoint.CheckpointError(f"distill.teachers: no policy file at {path}")
         t_cfg, params, normalizer, _ = checkpoint.load_policy(found)
@@ -301,6 +292,7 @@ def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bo
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Distil the paper-task specialists into one omni policy (DAgger).")
     add_run_arguments(parser, "distill.iterations=200")
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     try:
         cfg, run_dir = config_and_run_dir(args, "omni", "omni-distill")

@@ -1,8 +1,11 @@
 """Evaluation as in the paper's section 5: Table 3 rows, Fig. 4 sweeps, videos, native MuJoCo.
 
-    python -m a1_brax.eval --task forward --checkpoint runs/forward-... [--episodes 100]
+    a1-eval --task forward [--checkpoint runs/forward-...] [--episodes 100]
         [--out DIR] [--engine mjx|mujoco|both] [--sweep-speeds] [--video FILE.mp4]
-        [--compare-paper]
+        [--compare-paper]        (or python -m a1_brax.eval ...)
+
+Without --checkpoint it evaluates the task's shipped policy (policies/<task>.msgpack); a
+checkpoint path resolves as `a1_brax.resources.policy_path` says.
 
 Every episode runs the deterministic policy for up to `env.episode_length` steps with full
 randomisation and pushes (k_c = 1), all episodes in parallel in one jitted rollout. Only each
@@ -27,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import checkpoint, networks as nets, rewards, symmetry, tasks
+from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, symmetry, tasks
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
 from a1_brax.env import A1Env, make_env
 
@@ -271,13 +274,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
     parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} "
                         "(checked against the policy; an omni policy runs on any)")
-    parser.add_argument("--checkpoint", type=Path, required=True, help="run directory or policy.msgpack")
+    parser.add_argument("--checkpoint", type=resources.policy_path, default=None,
+                        help="run directory or policy.msgpack (default: the task's shipped policy)")
     parser.add_argument("--step", type=int, default=None,
                         help="evaluate the run's checkpoint of this update (default: its latest policy)")
     parser.add_argument("--episodes", type=_positive_int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None,
-                        help="default: <checkpoint dir>/eval (eval-mirrored with --mirror)")
+                        help="default: <checkpoint dir>/eval, or ./eval for a shipped policy "
+                        "(eval-mirrored with --mirror)")
     parser.add_argument("--engine", choices=("mjx", "mujoco", "both"), default="mjx")
     parser.add_argument("--sweep-speeds", action="store_true", help="Fig. 4 (forward_speed only)")
     parser.add_argument("--video", type=Path, default=None, help="render one episode to FILE (.mp4 or .gif)")
@@ -288,12 +293,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mirror", action="store_true",
                         help="evaluate the policy's left-right mirror image on its mirror task "
                         "(turn_cw <-> turn_ccw; the others on their own)")
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     from a1_brax.train import parse_overrides
 
     try:
         if args.task is not None and args.task not in available_tasks():
             raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
+        if args.checkpoint is None:
+            args.checkpoint = resources.shipped_policy(args.task or "forward")
+            if not args.checkpoint.is_file():
+                raise checkpoint.CheckpointError(f"no shipped policy for {args.task or 'forward'}: "
+                                                 "give --checkpoint RUN_DIR")
         cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, parse_overrides(args.overrides),
                                                  args.step, args.mirror)
         if args.sweep_speeds and cfg.task.kind != "speed":  # before the rollouts, not after
@@ -301,8 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out_dir = args.out or (args.checkpoint if args.checkpoint.is_dir() else args.checkpoint.parent) / (
-        "eval-mirrored" if args.mirror else "eval")
+    out_dir = args.out or resources.output_dir(args.checkpoint, "eval-mirrored" if args.mirror else "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
     seen_as += " (the policy's mirror image)" if args.mirror else ""

@@ -1,7 +1,7 @@
 """Export the deterministic policy to ONNX for a robot-side runtime.
 
-    python -m a1_brax.export --checkpoint RUN_DIR_OR_POLICY_FILE --format onnx [--out FILE.onnx]
-        [--check-samples 1024] [--atol 1e-4] [--seed 0]
+    a1-export --checkpoint RUN_DIR_OR_POLICY_FILE --format onnx [--out FILE.onnx]
+        [--check-samples 1024] [--atol 1e-4] [--seed 0]        (or python -m a1_brax.export ...)
 
 The exported graph is the policy's action *mean* (what evaluation runs), with the observation
 normalisation baked in, built node by node with `onnx.helper` from the saved numpy weights
@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from a1_brax import checkpoint, networks as nets, tasks
+from a1_brax import __version__, checkpoint, networks as nets, resources, tasks
 from a1_brax.config import Config
 from a1_brax.env import OBS_GROUPS
 from a1_brax.robot import JOINTS, LEGS, STANDING_POSE, TORQUE_LIMIT, load_mj_model
@@ -285,10 +285,13 @@ def max_abs_diff(model_path: Path, cfg: Config, params: dict, normalizer: nets.N
 
 # --- export -----------------------------------------------------------------------------------
 def default_out(checkpoint_path: Path) -> Path:
-    """RUN_DIR/policy.onnx for a run directory, X.onnx beside a policy file X.msgpack."""
+    """RUN_DIR/policy.onnx for a run directory, X.onnx beside a policy file X.msgpack, and
+    ./X.onnx in the working directory for a shipped policy (package data)."""
     checkpoint_path = Path(checkpoint_path)
     if checkpoint_path.is_dir():
         return checkpoint_path / "policy.onnx"
+    if resources.is_shipped(checkpoint_path):
+        return Path(checkpoint_path.with_suffix(".onnx").name)
     return checkpoint_path.with_suffix(".onnx")
 
 
@@ -369,15 +372,17 @@ def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: i
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description="Export the deterministic A1 policy (observation normalisation baked in) to ONNX.")
-    parser.add_argument("--checkpoint", type=Path, required=True, help="run directory or policy.msgpack")
+    parser.add_argument("--checkpoint", type=resources.policy_path, required=True,
+                        help="run directory or policy.msgpack (policies/<task>.msgpack: the shipped one)")
     parser.add_argument("--format", choices=FORMATS, default="onnx")
     parser.add_argument("--out", type=Path, default=None,
-                        help="FILE.onnx (default: RUN_DIR/policy.onnx, or X.onnx beside X.msgpack); "
-                             "FILE.json is written beside it")
+                        help="FILE.onnx (default: RUN_DIR/policy.onnx, or X.onnx beside X.msgpack, ./X.onnx "
+                             "for a shipped policy); FILE.json is written beside it")
     parser.add_argument("--check-samples", type=int, default=1024,
                         help="random observations to compare ONNX and JAX on")
     parser.add_argument("--atol", type=float, default=1e-4, help="largest accepted ONNX-vs-JAX difference")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     out = args.out or default_out(args.checkpoint)
     try:

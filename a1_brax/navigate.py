@@ -1,7 +1,9 @@
 """Go to goal: a pursuit law turns the torso pose and the current waypoint into an omni command.
 
-    python -m a1_brax.navigate --checkpoint OMNI_RUN_OR_POLICY --waypoints "2,0 2,2 0,2"
+    a1-navigate --checkpoint OMNI_RUN_OR_POLICY --waypoints "2,0 2,2 0,2"
         [--trials 20] [--max-steps 3000] [--seed 0] [--out DIR] [--video FILE.mp4] [--engine mjx]
+    (or python -m a1_brax.navigate ...; policies/omni.msgpack and --skills policies name the
+    shipped policies, a1_brax.resources.policy_path)
 
 The pursuit law (`pursuit_command`), for the torso at (x, y) with heading yaw (from the MJX
 state) and the current waypoint (x_w, y_w) at distance d:
@@ -38,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import checkpoint
+from a1_brax import __version__, checkpoint, resources
 from a1_brax.config import ConfigError
 from a1_brax.env import A1Env
 from a1_brax.robot import yaw
@@ -281,8 +283,8 @@ def plot_paths(waypoints: np.ndarray, paths: np.ndarray, reach_radius: float, pa
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Drive an omni A1 policy through waypoints with a pursuit law.")
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--checkpoint", type=Path, help="omni run directory or policy.msgpack")
-    source.add_argument("--skills", type=Path, metavar="DIR",
+    source.add_argument("--checkpoint", type=resources.policy_path, help="omni run directory or policy.msgpack")
+    source.add_argument("--skills", type=resources.policy_path, metavar="DIR",
                         help=f"instead of omni: the specialists {', '.join(SKILLS)} (DIR/<task>.msgpack, "
                              "e.g. policies), one picked per step by the pursuit command")
     parser.add_argument("--waypoints", required=True,
@@ -290,12 +292,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--max-steps", type=int, default=3000, help="control steps per trial")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=None, help="default: <checkpoint dir>/navigate")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="default: <checkpoint dir>/navigate, ./navigate for the shipped policies")
     parser.add_argument("--video", type=Path, default=None, help="render the first trial to FILE (.mp4 or .gif)")
     parser.add_argument("--paper-commands", action="store_true",
                         help="send the omni policy the pursuit command snapped to a paper command "
                              "(walk straight or turn on the spot at 1 rad/s), as --skills picks them")
     parser.add_argument("--engine", choices=("mjx",), default="mjx", help="physics engine (MJX only)")
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     from a1_brax.eval import load_for_eval
 
@@ -325,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, ConfigError, checkpoint.CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out_dir = args.out or (source if source.is_dir() else source.parent) / "navigate"
+    out_dir = args.out or resources.output_dir(source, "navigate")
     out_dir.mkdir(parents=True, exist_ok=True)
     print(f"navigating {len(waypoints)} waypoints (policy after {update} updates) on {jax.devices()[0]}: "
           f"{args.trials} trials of up to {args.max_steps} steps, k_c = 1", flush=True)

@@ -1,4 +1,4 @@
-"""Learning curves of a run: `python -m a1_brax.plots RUN_DIR [--out FILE.png]`."""
+"""Learning curves of a run: `a1-plots RUN_DIR [--out FILE.png]` (or `python -m a1_brax.plots`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from a1_brax import rewards
+from a1_brax import __version__, rewards
 from a1_brax.logger import read_metrics
 
 
@@ -68,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     try:
         records = read_metrics(args.run_dir)

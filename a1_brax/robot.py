@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -17,9 +16,10 @@ import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import support as mjx_support
 
+from a1_brax import resources
 from a1_brax.config import EnvConfig
 
-ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "a1"
+ASSET_DIR = resources.asset_dir("a1")
 SCENE_XML = ASSET_DIR / "scene.xml"
 LEGS = ("FR", "FL", "RR", "RL")
 JOINTS = tuple(f"{leg}_{part}_joint" for leg in LEGS for part in ("hip", "thigh", "calf"))

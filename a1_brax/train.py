@@ -2,7 +2,7 @@
 
 `make_train(cfg)` returns a `Trainer` whose `init(rng)` builds the `TrainingState` and whose
 `run(state, num_updates)` runs that many updates as one compiled scan; `train(rng)` is the whole
-run, a pure function that can be jitted (and vmapped over seeds). The CLI (`python -m
+run, a pure function that can be jitted (and vmapped over seeds). The CLI (`a1-train`, `python -m
 a1_brax.train`, `make train TASK=...`) runs chunks of `train.updates_per_call` updates and logs,
 checkpoints and resumes between them.
 
@@ -39,7 +39,7 @@ from brax.envs.base import State
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from a1_brax import checkpoint, host, losses
+from a1_brax import __version__, checkpoint, host, losses, resources
 from a1_brax import networks as nets
 from a1_brax.config import (
     Config, ConfigError, available_profiles, available_tasks, load_config, with_overrides)
@@ -652,7 +652,8 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
     the config and the metrics and prints, while all take part in the (collective) checkpoints.
     """
     check_new_run(run_dir, resume)
-    if not resume and cfg.train.init_policy and not Path(cfg.train.init_policy).is_file():
+    init_policy = resources.policy_path(cfg.train.init_policy) if cfg.train.init_policy else None
+    if not resume and init_policy is not None and not init_policy.is_file():
         raise checkpoint.CheckpointError(f"train.init_policy: no policy file at {cfg.train.init_policy}")
     trainer = make_train(cfg)
     main_process = jax.process_index() == 0
@@ -669,10 +670,10 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
             truncate_metrics(run_dir, int(ts.update))
             print(f"resumed {run_dir} at update {int(ts.update)}", flush=True)
     else:
-        if cfg.train.init_policy:
-            ts = warm_start(trainer, ts, Path(cfg.train.init_policy))
+        if init_policy is not None:
+            ts = warm_start(trainer, ts, init_policy)
             if not quiet:
-                print(f"warm start: actor and log-std from {cfg.train.init_policy}", flush=True)
+                print(f"warm start: actor and log-std from {init_policy}", flush=True)
         if main_process:
             checkpoint.write_config(run_dir, cfg)
     if main_process:
@@ -731,6 +732,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Train the A1 on one of the paper's tasks with PPO.")
     parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (default: forward)")
     add_run_arguments(parser, "env.num_worlds=4096")
+    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     try:
         if args.resume is not None and args.task is not None:
