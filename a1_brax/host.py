@@ -1,5 +1,6 @@
-"""Where a run ran: package versions, the devices and the host CPU, appended to
-`run_dir/hosts.jsonl` (one JSON line per start or resume, with the update it started from).
+"""Where a run ran: this package's version (and git commit, run from a checkout), the versions
+of the packages it builds on, the devices and the host CPU, appended to `run_dir/hosts.jsonl`
+(one JSON line per start or resume, with the update it started from).
 
 Two runs of one config compute the same numbers bit for bit only on the same install and
 host: on a CPU, XLA compiles for the host's instruction set, and the same command's first
@@ -14,9 +15,12 @@ import importlib.metadata
 import json
 import os
 import platform
+import subprocess
 from pathlib import Path
 
 import jax
+
+import a1_brax
 
 HOSTS_FILE = "hosts.jsonl"
 PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "orbax-checkpoint", "numpy")
@@ -30,6 +34,31 @@ def _version(package: str) -> str | None:
         return importlib.metadata.version(package)
     except importlib.metadata.PackageNotFoundError:
         return None
+
+
+def _git(root: Path, *args: str) -> str | None:
+    try:
+        done = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):  # no git, or it hung
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+
+def source() -> dict:
+    """{"version": a1_brax's version}, and where the package runs from a git checkout (an
+    editable install) also {"commit": HEAD's hash, "dirty": whether tracked files differ from it}.
+    An installed wheel has no checkout: only the version."""
+    out = {"version": a1_brax.__version__}
+    root = Path(a1_brax.__file__).resolve().parent.parent
+    if not (root / ".git").exists():  # not a checkout's root (e.g. site-packages inside some repo)
+        return out
+    commit = _git(root, "rev-parse", "HEAD")
+    if commit:
+        out["commit"] = commit
+        status = _git(root, "status", "--porcelain", "--untracked-files=no")
+        if status is not None:
+            out["dirty"] = bool(status)
+    return out
 
 
 def _cpu() -> dict:
@@ -49,6 +78,7 @@ def describe() -> dict:
     """Versions, devices and CPU of this process, as a JSON-ready dict."""
     devices = jax.devices()
     return {
+        "a1_brax": source(),
         "python": platform.python_version(),
         "packages": {p: _version(p) for p in PACKAGES},
         "devices": {"platform": devices[0].platform, "kind": getattr(devices[0], "device_kind", None),

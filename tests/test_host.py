@@ -23,3 +23,20 @@ def test_record_appends_one_line_per_start(tmp_path):
     lines = [json.loads(line) for line in (tmp_path / host.HOSTS_FILE).read_text().splitlines()]
     assert [entry["update"] for entry in lines] == [0, 50]
     assert lines[0]["packages"] == host.describe()["packages"]
+
+
+def test_the_package_version_and_the_checkout_s_commit_are_recorded(tmp_path, monkeypatch):
+    import subprocess
+    from pathlib import Path
+
+    import a1_brax
+
+    root = Path(a1_brax.__file__).resolve().parent.parent
+    entry = host.record(tmp_path, 0)
+    assert entry["a1_brax"]["version"] == a1_brax.__version__
+    if (root / ".git").exists():  # the tests run from a checkout (CI's is a clone)
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True).stdout
+        assert entry["a1_brax"]["commit"] == head.strip() and isinstance(entry["a1_brax"]["dirty"], bool)
+    # Outside a checkout (an installed wheel): the version alone.
+    monkeypatch.setattr(a1_brax, "__file__", str(tmp_path / "site-packages" / "a1_brax" / "__init__.py"))
+    assert host.source() == {"version": a1_brax.__version__}
