@@ -1,5 +1,6 @@
 # a1_brax: `make demo` sets everything up and evaluates a trained policy (video, plots);
 # `make test` runs the test suite. Both create the virtual environment if it is missing.
+# `make wheel-check` builds the wheel and runs its console scripts from a fresh environment.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -7,13 +8,11 @@ TASK ?= forward
 PROFILE ?=
 SET ?=
 EPISODES ?= 100
-CHECKPOINT ?= $(or $(wildcard policies/$(TASK).msgpack),$(lastword $(sort $(wildcard runs/$(TASK)-*))))
-
-ALL_TASKS := $(filter-out base,$(basename $(notdir $(wildcard configs/*.toml))))
+CHECKPOINT ?=
 TASKS ?= forward backward turn_cw turn_ccw
 SEEDS ?= 0
 
-.PHONY: venv test demo train train-batch distill eval bench notebook clean
+.PHONY: venv test wheel-check demo train train-batch distill eval bench notebook clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +24,9 @@ venv: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(PY) -m pytest
+
+wheel-check:
+	PYTHON=$(PYTHON) bash .ci/wheel_check.sh
 
 demo: $(VENV)/.installed
 	$(PY) -m a1_brax.demo --task $(TASK)
@@ -38,10 +40,9 @@ train-batch: $(VENV)/.installed
 distill: $(VENV)/.installed
 	$(PY) -m a1_brax.distill --profile $(or $(PROFILE),distill) $(foreach s,$(SET),--set $(s))
 
+# The task's shipped policy, or CHECKPOINT=runs/... (eval names the valid tasks and policies).
 eval: $(VENV)/.installed
-	@$(if $(filter $(TASK),$(ALL_TASKS)),,echo "unknown task '$(TASK)'; valid tasks: $(ALL_TASKS)" && exit 2)
-	@test -n "$(CHECKPOINT)" || (echo "no policy for $(TASK): train one (make train TASK=$(TASK)) or pass CHECKPOINT=..." && exit 2)
-	$(PY) -m a1_brax.eval --task $(TASK) --checkpoint $(CHECKPOINT) --episodes $(EPISODES) --compare-paper
+	$(PY) -m a1_brax.eval --task $(TASK) $(if $(CHECKPOINT),--checkpoint $(CHECKPOINT)) --episodes $(EPISODES) --compare-paper
 
 bench: $(VENV)/.installed
 	$(PY) experiments/bench.py
