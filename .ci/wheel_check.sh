@@ -27,7 +27,7 @@ fi
 pip=("$work/venv/bin/python" -m pip -q)
 "${pip[@]}" wheel --no-deps "$work/src" -w "$work/dist"
 wheel=$(ls "$work"/dist/a1_brax-"$version"-*.whl)
-"${pip[@]}" install -c "$repo/constraints.txt" "$wheel"
+"${pip[@]}" install --no-compile -c "$repo/constraints.txt" "$wheel"  # bytecode as imported
 echo "wheel check: built and installed $(basename "$wheel") in $((SECONDS - started)) s"
 
 cd "$work/elsewhere"
@@ -51,8 +51,9 @@ assert result["task"] == "forward" and result["rows"][0]["episodes"] == 2, resul
 EOF
 echo "wheel check: a1-eval in $((SECONDS - step)) s"
 
+# One update is mostly compiling: XLA's quicker settings of the tests (tests/conftest.py).
 step=$SECONDS
-a1-train --task forward --profile cpu --run-dir run --set train.num_updates=1 \
+XLA_FLAGS="--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false" a1-train --task forward --profile cpu --run-dir run --set train.num_updates=1 \
   --set train.updates_per_call=1 --set train.checkpoint_every=1
 python - <<'EOF'
 import json
