@@ -40,6 +40,9 @@ from a1_brax import resources
 venv = pathlib.Path(sys.argv[1]).resolve()
 for found in (pathlib.Path(a1_brax.__file__), resources.config_dir(), resources.asset_dir("a1"), resources.policy_dir()):
     assert venv in found.resolve().parents, f"{found} is not the installed package's"
+shipped = [resources.shipped_policy(task) for task in a1_brax.available_tasks()]
+shipped.append(resources.policy_dir() / "forward.metrics.jsonl.gz")  # demo's learning curves (a link in the tree)
+assert all(path.is_file() for path in shipped), [path for path in shipped if not path.is_file()]
 EOF
 
 step=$SECONDS
