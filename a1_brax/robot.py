@@ -17,9 +17,9 @@ import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import support as mjx_support
 
+from a1_brax import resources
 from a1_brax.config import ROBOTS, EnvConfig
 
-ASSET_DIR = Path(__file__).resolve().parent.parent / "assets"
 LEGS = ("FR", "FL", "RR", "RL")
 JOINTS = tuple(f"{leg}_{part}_joint" for leg in LEGS for part in ("hip", "thigh", "calf"))
 STANDING_POSE = np.array([0.0, 0.9, -1.8] * 4)  # rad, hip/thigh/calf per leg
@@ -80,7 +80,7 @@ def scene_path(robot: str) -> Path:
     """The MJCF scene (robot on a floor) of `env.robot`."""
     if robot not in ROBOTS:
         raise ValueError(f"unknown robot {robot!r}; known robots: {', '.join(ROBOTS)}")
-    return ASSET_DIR / robot / "scene.xml"
+    return resources.asset_dir(robot) / "scene.xml"
 
 
 def _adapt_menagerie(spec: mujoco.MjSpec) -> None:
