@@ -532,6 +532,12 @@ def load_config(
     return cfg
 
 
+def paper_randomization() -> RandomizationConfig:
+    """The paper's randomisation and pushes, `configs/base.toml`'s [randomization] (nothing of
+    the robust profile's), which evaluation applies to every policy."""
+    return load_config("forward").randomization
+
+
 def config_from_dict(data: Mapping[str, Any]) -> Config:
     """Rebuilds (and validates) a `Config` saved with `Config.to_dict()`, e.g. in a run dir."""
     base = _read_toml(CONFIG_DIR / "base.toml")

@@ -386,7 +386,8 @@ class Trainer:
         steps = rollout.reward.size * self.num_devices
         episodes = sums["episode/done"]
         per_episode = lambda key: sums[key] / jnp.maximum(episodes, 1.0)
-        out = {f"{k}": v / steps for k, v in sums.items() if k.startswith(("reward/", "velocity/"))}
+        out = {k: v / steps for k, v in sums.items()
+               if k.startswith(("reward/", "velocity/", "contact/"))}
         out.update({
             "episode/count": episodes,
             "episode/return": per_episode("episode/return"),

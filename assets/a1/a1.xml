@@ -11,6 +11,8 @@
     collide with the floor only, not with each other.
   - Joints: damping, armature and frictionloss of Unitree's MuJoCo model of the A1; ranges and
     the 33.5 N*m torque limit of Unitree's description.
+  - Contacts: MuJoCo's defaults but the time constant, 0.01 s (twice the 5 ms physics step, the
+    stiffest MuJoCo's soft contacts allow there) for the A1's hard rubber feet.
   The joints are torque-driven (motor actuators); the PD law that turns joint-position targets
   into torques runs in a1_brax (robot.py) every physics step, so that motor-strength
   randomisation and the torque reward see the torque actually applied.
@@ -23,7 +25,8 @@
       <joint damping="0.01" armature="0.01" frictionloss="0.2"/>
       <motor ctrlrange="-33.5 33.5"/>
       <default class="collision">
-        <geom contype="0" conaffinity="1" condim="3" friction="0.875 0.005 0.0001" rgba="0.15 0.15 0.15 1"/>
+        <geom contype="0" conaffinity="1" condim="3" friction="0.875 0.005 0.0001" solref="0.01 1"
+              rgba="0.15 0.15 0.15 1"/>
       </default>
       <default class="hip">
         <joint axis="1 0 0" range="-0.802851 0.802851"/>
