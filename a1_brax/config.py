@@ -532,10 +532,13 @@ def load_config(
     return cfg
 
 
-def paper_randomization() -> RandomizationConfig:
-    """The paper's randomisation and pushes, `configs/base.toml`'s [randomization] (nothing of
-    the robust profile's), which evaluation applies to every policy."""
-    return load_config("forward").randomization
+def as_scored(cfg: Config) -> Config:
+    """`cfg` with what evaluation holds equal for every policy, whatever it was trained with:
+    the paper's randomisation and pushes (`configs/base.toml`'s [randomization], nothing of the
+    robust profile's) and the default fall rule (`env.fall_on_knee_contact`)."""
+    base = load_config("forward")
+    env = dataclasses.replace(cfg.env, fall_on_knee_contact=base.env.fall_on_knee_contact)
+    return dataclasses.replace(cfg, env=env, randomization=base.randomization)
 
 
 def config_from_dict(data: Mapping[str, Any]) -> Config:

@@ -8,8 +8,8 @@ Without --checkpoint it evaluates the task's shipped policy (policies/<task>.msg
 checkpoint path resolves as `a1_brax.resources.policy_path` says.
 
 Every episode runs the deterministic policy for up to `env.episode_length` steps with the paper's
-full randomisation and pushes (k_c = 1, whatever the policy was trained with; `--set
-randomization.KEY=...` changes them), all episodes in parallel in one jitted rollout. Only each
+full randomisation and pushes (k_c = 1) and the default fall rule, whatever the policy was trained
+with (`--set randomization.KEY=...` or `--set env.fall_on_knee_contact=...` change them), all episodes in parallel in one jitted rollout. Only each
 world's first episode counts.
 
 An omni policy (configs/omni.toml) runs on any task: `--task forward` evaluates it with forward's
@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, symmetry, tasks
-from a1_brax.config import (ROBOTS, Config, ConfigError, available_tasks, load_config, paper_randomization,
+from a1_brax.config import (ROBOTS, Config, ConfigError, available_tasks, load_config, as_scored,
                             with_overrides)
 from a1_brax.env import A1Env, make_env
 
@@ -54,9 +54,9 @@ def omni_on_task(cfg: Config, task: str) -> Config:
 
 def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None,
                   step: int | None = None, mirror: bool = False):
-    """(cfg, env, policy, update) of a saved policy: its config with the paper's randomisation
-    (`config.paper_randomization`: a policy trained with more, e.g. `--profile robust`, is scored
-    as the paper scores) and then `overrides`, the env it acts in, the deterministic
+    """(cfg, env, policy, update) of a saved policy: its config as every policy is scored
+    (`config.as_scored`: the paper's randomisation and the default fall rule, whatever it was
+    trained with, e.g. `--profile robust`) and then `overrides`, the env it acts in, the deterministic
     `policy(obs, rng) -> (action, extras)` and the update it was saved at. `task`, if given, must be the policy's task, unless the policy is omni's (`omni_on_task`).
     With `step`, the policy comes from the run's full checkpoint of that update instead of its
     latest `policy.msgpack`. With `mirror`, the policy's left-right mirror image
@@ -77,7 +77,7 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
         cfg = omni_on_task(cfg, task)
     else:
         cfg = dataclasses.replace(cfg, task=own)
-    cfg = with_overrides(dataclasses.replace(cfg, randomization=paper_randomization()), overrides or {})
+    cfg = with_overrides(as_scored(cfg), overrides or {})
     env = make_env(cfg)
     obs_size = int(np.asarray(normalizer.mean).shape[0])
     if obs_size != env.observation_size:

@@ -321,7 +321,8 @@ def floor_clearance(robot: Robot, geom_xpos, geom_xmat, foot_pos, xp=jnp):
     feet's centres (4, 3): a trunk or hip geom on the floor is a fall contact; a thigh or calf geom
     on the floor is a knee contact unless it touches within FOOT_ZONE of its own foot's centre
     (Menagerie's lower calf ends inside its foot sphere and bears on the floor with it); the
-    penetration is the deepest point of any of them below the floor."""
+    penetration (m, >= 0) is the deepest point below the floor of any of them outside that zone
+    (a point inside it sinks only as deep as the foot's contact lets the foot sink)."""
     g = robot.body_geoms
     model = robot.mj_model
     low = geom_lowest_point(geom_xpos[g], geom_xmat[g], model.geom_type[g], model.geom_size[g], xp)
@@ -329,8 +330,10 @@ def floor_clearance(robot: Robot, geom_xpos, geom_xmat, foot_pos, xp=jnp):
     fall_geom = xp.asarray(robot.fall_geoms)
     at_foot = xp.sqrt(xp.sum((low - foot_pos[xp.asarray(np.maximum(robot.geom_leg, 0))]) ** 2, axis=-1)) < FOOT_ZONE
     fall = xp.any(touching & fall_geom)
-    knee = xp.any(touching & ~fall_geom & ~at_foot)
-    return fall.astype(xp.float32), knee.astype(xp.float32), xp.maximum(-xp.min(low[:, 2]), 0.0)
+    body = fall_geom | ~at_foot
+    knee = xp.any(touching & body & ~fall_geom)
+    depth = xp.max(xp.where(body, -low[:, 2], 0.0))
+    return fall.astype(xp.float32), knee.astype(xp.float32), xp.maximum(depth, 0.0)
 
 
 def body_point_velocity(data: mjx.Data, model: mjx.Model, body: np.ndarray, point: jax.Array):

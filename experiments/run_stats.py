@@ -1,7 +1,9 @@
 """Statistics of runs from their metrics and config: the median env steps/s and seconds an update,
 each device call's training-loop time (a resumed call restarts `wall_time` at its first chunk),
-how the KL-adaptive learning rate behaved (the share of updates at its floor `ppo.lr_min`), and
-the rollouts' tracked velocity (m/s or rad/s: its peak in magnitude, where, and at the end).
+how the KL-adaptive learning rate behaved (the share of updates at its floor `ppo.lr_min`), the
+rollouts' tracked velocity (m/s or rad/s: its peak in magnitude, where, and at the end), and over
+the last tenth of the updates the share of steps with a thigh or calf on the floor
+(`contact/knee`), the mean deepest non-foot point below the floor (m) and the fall rate.
 
     python experiments/run_stats.py runs/device/paper_fs/forward_speed-s* --out stats.json
 """
@@ -44,7 +46,16 @@ def stats_of(records: list[dict], lr_min: float) -> dict:
                               "mean": float(lr.mean()), "median": float(np.median(lr))},
             "median_kl": float(np.median([r["ppo/kl"] for r in records])),
             "tracked_velocity": {"peak": float(tracked[peak]), "peak_update": records[peak]["update"],
-                                 "last": float(tracked[-1])}}
+                                 "last": float(tracked[-1])},
+            "last_tenth": last_tenth(records)}
+
+
+def last_tenth(records: list[dict]) -> dict:
+    """Means over the last tenth of the updates (at least one) of the contact metrics, fall rate
+    and tracked velocity; keys a run did not log are left out."""
+    tail = records[-max(1, len(records) // 10):]
+    keys = ("contact/knee", "contact/penetration", "episode/fall_rate", "episode/length", "velocity/tracked")
+    return {k: float(np.mean([r[k] for r in tail])) for k in keys if all(k in r for r in tail)}
 
 
 def main() -> None:

@@ -409,3 +409,14 @@ def test_a_profile_extending_itself_or_an_unknown_profile_is_named(tmp_path, mon
         config._profile_layers("a")
     with pytest.raises(ConfigError, match="unknown profile 'nope'"):
         config._profile_layers("c")
+
+
+def test_as_scored_keeps_the_policy_but_scores_with_the_paper_randomization_and_knee_rule():
+    from a1_brax.config import as_scored
+    trained = load_config("turn_cw", {"env.fall_on_knee_contact": False}, profile="robust")
+    scored = as_scored(trained)
+    base = load_config("forward")
+    assert trained.randomization.joint_damping_range  # the robust profile randomises damping
+    assert scored.randomization == base.randomization and not scored.randomization.joint_damping_range
+    assert scored.env.fall_on_knee_contact is True is base.env.fall_on_knee_contact
+    assert (scored.task, scored.ppo, scored.env.num_worlds) == (trained.task, trained.ppo, trained.env.num_worlds)

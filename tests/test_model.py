@@ -243,7 +243,7 @@ def test_lowest_point_matches_mujoco_distance(model):
 
 def test_floor_clearance_flags_body_and_knee(model):
     """A hip or trunk geom below the floor is a fall contact; a calf alone is a knee contact; the
-    penetration is the deepest of them (feet excluded)."""
+    penetration is the deepest of them (feet and the foot zone excluded)."""
     robot, m = model
     r = R.load_robot(load_config("forward", {"env.robot": robot}).env)
     d = mujoco.MjData(m)
@@ -267,8 +267,9 @@ def test_floor_clearance_flags_body_and_knee(model):
     sunk = xpos.copy()
     sunk[r.foot_geoms, 2] -= 1.0  # the feet do not count
     assert clear(sunk) == standing
-    # A calf geom touching the floor at its own foot is the foot's contact, not a knee's, though
-    # its depth counts (Menagerie's lower calf ends inside the foot sphere).
+    # A calf geom touching the floor at its own foot is the foot's contact, not a knee's, and its
+    # depth is the foot's sinking, not a penetration (Menagerie's lower calf ends inside the foot
+    # sphere); a point of it 5 mm below the floor outside the foot zone counts.
     low = R.geom_lowest_point(xpos[r.body_geoms], xmat[r.body_geoms], m.geom_type[r.body_geoms],
                               m.geom_size[r.body_geoms], xp=np)
     near = np.linalg.norm(low - feet[np.maximum(r.geom_leg, 0)], axis=1) < R.FOOT_ZONE
@@ -276,7 +277,12 @@ def test_floor_clearance_flags_body_and_knee(model):
     sunk = xpos.copy()
     sunk[r.body_geoms[near], 2] -= low[near, 2:3][:, 0] + 0.005
     fall, knee_contact, depth = clear(sunk)
-    assert (fall, knee_contact) == (0.0, 0.0) and depth == pytest.approx(0.005, abs=1e-6)
+    assert (fall, knee_contact, depth) == (0.0, 0.0, 0.0)
+    sunk = xpos.copy()
+    sunk[r.body_geoms[near], 2] -= low[near, 2:3][:, 0] + 0.005 + 2 * R.FOOT_ZONE
+    sunk[r.body_geoms[near], 0] += 2 * R.FOOT_ZONE  # and moved off its foot
+    fall, knee_contact, depth = clear(sunk)
+    assert (fall, knee_contact) == (0.0, 1.0) and depth == pytest.approx(0.005 + 2 * R.FOOT_ZONE, abs=1e-6)
 
 
 def test_menagerie_driven_by_the_same_motors_and_names(model):

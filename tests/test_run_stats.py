@@ -32,3 +32,14 @@ def test_calls_learning_rate_and_tracked_velocity():
     assert stats["median_kl"] == pytest.approx(0.025)
     # the peak is the largest magnitude, sign kept (negative: moving against the task's direction)
     assert stats["tracked_velocity"] == {"peak": -6.5, "peak_update": 2, "last": 1.1}
+
+
+def test_last_tenth_means_the_contact_metrics_of_the_last_updates():
+    rows = [dict(row(u, float(u), 1e-5, 0.5), **{"contact/knee": 0.0 if u <= 18 else 0.5,
+                                                   "contact/penetration": 0.001 * u})
+            for u in range(1, 21)]
+    tail = run_stats.last_tenth(rows)  # updates 19 and 20
+    assert tail["contact/knee"] == pytest.approx(0.5)
+    assert tail["contact/penetration"] == pytest.approx(0.0195)
+    assert tail["velocity/tracked"] == pytest.approx(0.5)
+    assert "episode/fall_rate" not in tail  # not logged by these rows
