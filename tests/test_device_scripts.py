@@ -239,6 +239,7 @@ def test_pack_runs_names_files_without_plus_and_keeps_snapshots_apart(tmp_path: 
         (run / name).parent.mkdir(parents=True, exist_ok=True)
         (run / name).write_text(name)
     (tmp_path / "out").mkdir()
+    (tmp_path / "out2").mkdir()
     script = SCRIPT.parent / "pack_runs.sh"
     packed = subprocess.run(["bash", str(script), "fast", "turn_cw+n800"], cwd=tmp_path, capture_output=True,
                             text=True, env={"OUT": "out", "PATH": "/usr/bin:/bin"})
@@ -251,3 +252,11 @@ def test_pack_runs_names_files_without_plus_and_keeps_snapshots_apart(tmp_path: 
     with tarfile.open(tmp_path / "out/turn_cw_n800-fast-policies.tar.gz") as tar:
         assert sorted(tar.getnames()) == ["turn_cw+n800-fast/policies/000100.msgpack",
                                           "turn_cw+n800-fast/policies/000800.msgpack"]
+    together = subprocess.run(["bash", str(script), "fast", "turn_cw+n800"], cwd=tmp_path, capture_output=True,
+                              text=True, env={"OUT": "out2", "PATH": "/usr/bin:/bin", "SNAPSHOTS_APART": "0"})
+    assert together.returncode == 0, together.stdout + together.stderr
+    assert [p.name for p in (tmp_path / "out2").iterdir()] == ["turn_cw_n800-fast.tar.gz"]
+    with tarfile.open(tmp_path / "out2/turn_cw_n800-fast.tar.gz") as tar:
+        files = {m.name for m in tar.getmembers() if m.isfile()}
+    assert {f"turn_cw+n800-fast/policies/{n}.msgpack" for n in ("000050", "000100", "000800")} <= files
+    assert not any("checkpoints" in f or "/tb/" in f for f in files)
