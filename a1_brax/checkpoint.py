@@ -7,17 +7,22 @@ A run directory holds
                      orbax writes each to a temporary folder and renames it when complete, so
                      a run killed mid-save keeps its previous checkpoint
   policy.msgpack     the latest policy alone (actor, log-std, normaliser, config), all that
-                     evaluation and export need (written atomically)
+                     evaluation and export need
   policies/<n>.msgpack  the same for every checkpointed update n (about 1 MB each at 512x512),
                      kept for good so that any point of a curve can be evaluated
+  run.lock           held by the one trainer writing the run (runfiles.RunLock)
+
+config.json and the policy files are written atomically (runfiles.atomic_write). A save that
+fails (a full disk, say) keeps the previous checkpoint and raises a CheckpointError saying so.
+docs/RUNS.md says what survives which fault.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
-import os
 import shutil
 import time
 from pathlib import Path
@@ -30,6 +35,8 @@ import orbax.checkpoint as ocp
 from flax import serialization
 
 from a1_brax import networks as nets
+from a1_brax import runfiles
+from a1_brax.cli_errors import UserError, disk_full, quiet_library_logs, short_reason
 from a1_brax.config import Config, ConfigError, config_from_dict
 
 POLICY_FILE = "policy.msgpack"
@@ -38,75 +45,126 @@ CONFIG_FILE = "config.json"
 FORMAT_VERSION = 1
 
 
-class CheckpointError(RuntimeError):
-    """A missing, corrupt or mismatched checkpoint or policy file."""
+class CheckpointError(UserError, RuntimeError):
+    """A missing, corrupt or mismatched checkpoint or policy file, or a checkpoint that could not
+    be saved; the message says what to do."""
+
+
+class UnusableCheckpoints(CheckpointError):
+    """A run's checkpoints exist but none restores into the requested state."""
 
 
 def write_config(run_dir: Path, cfg: Config) -> None:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    _atomic_write(run_dir / CONFIG_FILE, json.dumps(cfg.to_dict(), indent=2).encode())
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    runfiles.atomic_write(Path(run_dir) / CONFIG_FILE, json.dumps(cfg.to_dict(), indent=2))
 
 
 def read_config(run_dir: Path) -> Config:
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
-        raise CheckpointError(f"{run_dir} is not a run directory: {CONFIG_FILE} is missing")
+        raise CheckpointError(f"{run_dir} is not a run directory ({CONFIG_FILE} is missing): give the directory of a run")
     try:
-        return config_from_dict(json.loads(path.read_text()))
-    except (json.JSONDecodeError, ConfigError) as err:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CheckpointError(f"{path} is corrupt (not JSON: {err}); restore it from a policy file's "
+                              "config, or start a new run") from err
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{path} is corrupt: a JSON {type(data).__name__}, not the JSON object of a "
+                              "config; restore it, or start a new run")
+    try:
+        return config_from_dict(data)
+    except ConfigError as err:
         raise CheckpointError(f"{path} is corrupt or from an incompatible version: {err}") from err
 
 
-def _atomic_write(path: Path, payload: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(payload)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+def config_differences(run: Config, requested: Config) -> list[str]:
+    """The dotted keys whose values differ between two configs, each with both values:
+    `["ppo.critic_learning_rate (0.0 in the run, 0.001 now)", ...]`."""
+    def flat(tree: dict, prefix: str = "") -> dict:
+        out = {}
+        for key, value in tree.items():
+            out.update(flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value})
+        return out
+
+    mine, theirs = flat(run.to_dict()), flat(requested.to_dict())
+    return [f"{key} ({mine.get(key)!r} in the run, {theirs.get(key)!r} now)"
+            for key in sorted(set(mine) | set(theirs)) if mine.get(key) != theirs.get(key)]
 
 
 class CheckpointManager:
-    """Saves and restores training states under `run_dir/checkpoints`."""
+    """Saves and restores training states under `run_dir/checkpoints`. `resume_dir`: the
+    directory whose --resume continues the run (a batch's, for its lanes; default `run_dir`),
+    for the messages."""
 
-    def __init__(self, run_dir: Path, keep: int = 3):
+    def __init__(self, run_dir: Path, keep: int = 3, resume_dir: Path | None = None):
         self.run_dir = Path(run_dir).absolute()
+        self.resume_dir = Path(resume_dir or run_dir)
         self._manager = ocp.CheckpointManager(
             self.run_dir / "checkpoints",
             options=ocp.CheckpointManagerOptions(max_to_keep=max(keep, 2), create=True),
         )
 
     def save(self, ts, cfg: Config) -> None:
+        """The checkpoint of `ts` (after update `ts.update`), then its policy snapshot and
+        policy.msgpack. A failure (e.g. a full disk) leaves the previous checkpoint and policy
+        files as they were and raises a CheckpointError that says so."""
         step = int(ts.update)
-        self._manager.save(step, args=ocp.args.StandardSave(_to_savable(ts)), force=True)
-        self._manager.wait_until_finished()
-        snapshot = snapshot_path(self.run_dir, step)
-        save_policy(snapshot, cfg, ts.params, ts.normalizer, step)
-        _atomic_write(self.run_dir / POLICY_FILE, snapshot.read_bytes())  # serialised once
+        try:
+            with quiet_library_logs():
+                self._manager.save(step, args=ocp.args.StandardSave(_to_savable(ts)), force=True)
+                self._manager.wait_until_finished()
+            snapshot = snapshot_path(self.run_dir, step)
+            save_policy(snapshot, cfg, ts.params, ts.normalizer, step)
+            runfiles.atomic_write(self.run_dir / POLICY_FILE, snapshot.read_bytes())  # serialised once
+        except Exception as err:
+            raise self._save_failed(step, err) from err
+
+    def _save_failed(self, step: int, err: Exception) -> CheckpointError:
+        with contextlib.suppress(Exception), quiet_library_logs():
+            self._manager.reload()  # what is on disk, not what the failed save left in memory
+        kept = self.latest_step()
+        todo = "free some disk space" if disk_full(err) else "fix that"
+        if kept == step:  # the training state is saved; one of its policy files is not
+            return CheckpointError(
+                f"checkpoint {step} of {self.run_dir} is saved, but writing its policy files failed "
+                f"({short_reason(err)}; {POLICY_FILE} still holds the previous checkpoint's policy): "
+                f"{todo}, then continue with --resume {self.resume_dir}")
+        if kept is None:
+            return CheckpointError(
+                f"saving checkpoint {step} of {self.run_dir} failed ({short_reason(err)}); the run has no "
+                f"complete checkpoint yet: {todo}, then --resume {self.resume_dir} starts it again from update 0")
+        return CheckpointError(
+            f"saving checkpoint {step} of {self.run_dir} failed ({short_reason(err)}); the previous "
+            f"checkpoint, update {kept}, is kept: {todo}, then continue from it with --resume {self.resume_dir}")
 
     def latest_step(self) -> int | None:
         return self._manager.latest_step()
 
     def restore_latest(self, template):
-        """The latest training state, restored into `template`'s structure (a fresh init)."""
-        step = self.latest_step()
-        if step is None:
+        """The latest training state that restores into `template`'s structure (a fresh init).
+        Newer checkpoints that do not restore (corrupt: a disk fault) are moved aside, with a
+        warning, once an older one has; UnusableCheckpoints when none restores (corrupt, or
+        `template` is another config's or version's), with nothing moved."""
+        steps = sorted(self._manager.all_steps(), reverse=True)
+        if not steps:
             raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
         unusable = []
-        for candidate in sorted(self._manager.all_steps(), reverse=True):
+        for candidate in steps:
             try:
                 restored = self.restore_step(candidate, template)
             except Exception as err:  # orbax raises many kinds; all mean "unusable"
-                last_error = err
-                unusable.append(candidate)
-                print(f"warning: checkpoint {candidate} in {self.run_dir} is unusable ({type(err).__name__}); "
-                      "trying an older one", flush=True)
+                unusable.append((candidate, err))
                 continue
-            self._set_aside(unusable)  # else the resumed run cannot save those steps again
+            for step, err in unusable:
+                print(f"warning: checkpoint {step} in {self.run_dir} is unusable ({short_reason(err)}); "
+                      f"resuming from checkpoint {candidate}", flush=True)
+            self._set_aside([step for step, _ in unusable])  # else the resumed run cannot save those steps again
             return restored
-        raise CheckpointError(
-            f"no usable checkpoint in {self.run_dir / 'checkpoints'} (corrupt, or saved with another "
-            f"config: worlds, network sizes or task must match): {last_error}")
+        raise UnusableCheckpoints(
+            f"no usable checkpoint in {self.run_dir}: none of {steps} restores (the latest: "
+            f"{short_reason(unusable[0][1])}); they are corrupt, or of another config or version: move "
+            f"{self.run_dir / 'checkpoints'} aside to start the run again from update 0 with --resume "
+            f"{self.resume_dir}, or start a new run")
 
     def _set_aside(self, steps) -> None:
         """Moves the unusable checkpoints `steps` to run_dir/unusable-checkpoints/ (kept, not deleted)."""
@@ -125,7 +183,8 @@ class CheckpointManager:
         first_error = None
         for item in (_to_savable(template), _to_savable(template, keep_unsaved=True)):
             try:
-                saved = self._manager.restore(step, args=ocp.args.StandardRestore(item))
+                with quiet_library_logs():
+                    saved = self._manager.restore(step, args=ocp.args.StandardRestore(item))
             except Exception as err:  # a structure mismatch: try the other layout
                 first_error = first_error or err  # the current layout's error says what is wrong
                 continue
@@ -147,6 +206,12 @@ def _to_savable(tree, keep_unsaved: bool = False) -> dict[str, Any]:
             and ((key := jax.tree_util.keystr(path)) not in UNSAVED or keep_unsaved)}
 
 
+def saved_layout(tree) -> dict[str, tuple]:
+    """(shape, dtype) of each leaf a checkpoint of `tree` holds (`_to_savable`), for arrays or
+    their abstract values (jax.eval_shape): equal layouts restore into each other."""
+    return {key: (tuple(np.shape(leaf)), str(leaf.dtype)) for key, leaf in _to_savable(tree).items()}
+
+
 def _from_savable(template, saved: dict[str, Any]):
     leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     restored = []
@@ -166,8 +231,7 @@ def save_policy(path: Path, cfg: Config, params: dict, normalizer: nets.Normaliz
         "log_std": np.asarray(params["log_std"]),
         "normalizer": {"mean": np.asarray(normalizer.mean), "std": np.asarray(normalizer.std)},
     }
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(Path(path), serialization.msgpack_serialize(state))
+    runfiles.atomic_write(Path(path), serialization.msgpack_serialize(state))
 
 
 def load_policy(path: Path) -> tuple[Config, dict, nets.Normalizer, int]:
@@ -213,7 +277,10 @@ def policy_from_checkpoint(run_dir: Path, step: int) -> tuple[Config, dict, nets
     try:
         ts = manager.restore_step(step, template)
     except Exception as err:
-        raise CheckpointError(f"checkpoint {step} in {run_dir} is unusable: {err}") from err
+        raise CheckpointError(
+            f"checkpoint {step} in {run_dir} is unusable ({short_reason(err)}): it is corrupt, or of "
+            f"another version; evaluate another update (--step one of {sorted(steps)}), or the latest "
+            "policy without --step") from err
     params = {"actor": jax.device_get(ts.params["actor"]), "log_std": np.asarray(ts.params["log_std"])}
     normalizer = nets.Normalizer(mean=np.asarray(ts.normalizer.mean), std=np.asarray(ts.normalizer.std))
     return cfg, params, normalizer, step

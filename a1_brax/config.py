@@ -304,7 +304,10 @@ def available_profiles() -> tuple[str, ...]:
 
 def _read_toml(path: Path) -> dict[str, Any]:
     with open(path, "rb") as f:
-        return tomllib.load(f)
+        try:
+            return tomllib.load(f)
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{path} is not valid TOML ({err}); fix that line") from err
 
 
 def _merge(base: dict[str, Any], over: Mapping[str, Any], where: str) -> dict[str, Any]:

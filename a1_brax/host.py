@@ -21,6 +21,7 @@ from pathlib import Path
 import jax
 
 import a1_brax
+from a1_brax import runfiles
 
 HOSTS_FILE = "hosts.jsonl"
 PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "orbax-checkpoint", "numpy")
@@ -88,9 +89,9 @@ def describe() -> dict:
 
 
 def record(run_dir: Path, update: int) -> dict:
-    """Appends this process's description, stamped with the time and `update`, to hosts.jsonl."""
+    """Appends this process's description, stamped with the time and `update`, to hosts.jsonl
+    (rewritten atomically: `runfiles.append_line`)."""
     entry = {"update": int(update), "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
              **describe()}
-    with open(Path(run_dir) / HOSTS_FILE, "a") as f:
-        f.write(json.dumps(entry) + "\n")
+    runfiles.append_line(Path(run_dir) / HOSTS_FILE, json.dumps(entry))
     return entry

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from a1_brax import runfiles
+from a1_brax.cli_errors import UserError
+
 
 class MetricsLogger:
     def __init__(self, run_dir: Path, steps_per_update: int):
@@ -47,26 +50,60 @@ class MetricsLogger:
             self._tb.close()
 
 
-def truncate_metrics(run_dir: Path, update: int) -> None:
-    """Drops the records of `run_dir`'s metrics.jsonl past `update`: a resumed run logs again
-    the updates that followed its checkpoint (a run stopped between checkpoints)."""
+class MetricsError(UserError, ValueError):
+    """A metrics file with a bad line (named), or one that cannot be told apart from another."""
+
+
+def check_metrics(run_dir: Path) -> None:
+    """MetricsError naming the first bad line of `run_dir`'s metrics.jsonl (a line that is not a
+    JSON record with an update number, other than a last line cut short); a resume calls it
+    before anything runs."""
     path = Path(run_dir) / "metrics.jsonl"
     if path.is_file():
-        lines = [line for line in path.read_text().splitlines() if line.strip()]
-        lines = [line for line, record in zip(lines, _parse_lines(lines, path)) if record["update"] <= update]
-        path.write_text("".join(line + "\n" for line in lines))
+        _numbered_records(path.read_text(), path)
 
 
-def _parse_lines(lines: list[str], path: Path) -> list[dict]:
-    """The JSON records of `lines`; a last line cut short (a run killed mid-write) is dropped."""
+def truncate_metrics(run_dir: Path, update: int) -> int:
+    """Drops the records of `run_dir`'s metrics.jsonl past `update`, and a last line cut short:
+    a resumed run logs again the updates that followed its checkpoint (a run stopped between
+    checkpoints). The file is rewritten atomically (`runfiles.atomic_write`, so a kill during
+    the rewrite leaves the old file whole), and only when there is something to drop. Returns
+    the number of lines dropped; MetricsError naming a bad line, with the file untouched."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        return 0
+    text = path.read_text()
+    lines = [line for line in text.splitlines() if line.strip()]
+    kept = [line for _, line, record in _numbered_records(text, path) if record["update"] <= update]
+    if len(kept) == len(lines) and (not text or text.endswith("\n")):
+        return 0
+    runfiles.atomic_write(path, "".join(line + "\n" for line in kept))
+    return len(lines) - len(kept)
+
+
+def _numbered_records(text: str, path: Path) -> list[tuple[int, str, dict]]:
+    """`_parse` of a metrics file, whose records must be JSON objects with an integer 'update'."""
+    records = _parse(text, path)
+    for number, _, record in records:
+        if not isinstance(record, dict) or type(record.get("update")) is not int:
+            raise MetricsError(f"{path}, line {number}: a JSON value but not a metrics record (no "
+                               "integer 'update'); fix or delete that line, then run the command again")
+    return records
+
+
+def _parse(text: str, path: Path) -> list[tuple[int, str, object]]:
+    """(line number, line, JSON value) of each non-blank line of `text`; a last line cut short (a
+    run killed mid-write) is dropped, a bad line before it is a MetricsError naming it."""
+    numbered = [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip()]
     records = []
-    for i, line in enumerate(lines):
+    for k, (number, line) in enumerate(numbered):
         try:
-            records.append(json.loads(line))
+            records.append((number, line, json.loads(line)))
         except json.JSONDecodeError as err:
-            if i == len(lines) - 1:
+            if k == len(numbered) - 1:
                 break
-            raise ValueError(f"{path}, line {i + 1}: not a JSON record ({err})") from err
+            raise MetricsError(f"{path}, line {number}: not a JSON record ({err}); fix or delete "
+                               "that line, then run the command again") from err
     return records
 
 
@@ -76,7 +113,7 @@ def metrics_file(run_dir: Path) -> Path | None:
     found = [Path(run_dir) / name for name in ("metrics.jsonl", "metrics.jsonl.gz")
              if (Path(run_dir) / name).is_file()]
     if len(found) == 2:
-        raise ValueError(f"{run_dir} holds both metrics.jsonl and metrics.jsonl.gz: gunzip the "
+        raise MetricsError(f"{run_dir} holds both metrics.jsonl and metrics.jsonl.gz: gunzip the "
                          "history and append the new lines to it, or move one away")
     return found[0] if found else None
 
@@ -85,7 +122,7 @@ def read_jsonl(path: Path) -> list[dict]:
     """The records of a JSON-lines file, gzipped when its name ends in .gz."""
     path = Path(path)
     text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
-    return _parse_lines([line for line in text.splitlines() if line.strip()], path)
+    return [record for _, _, record in _parse(text, path)]
 
 
 def read_metrics(run_dir: Path) -> list[dict]:

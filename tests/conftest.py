@@ -145,3 +145,12 @@ def native_foot_forces(robot, d: mujoco.MjData):
                 forces[k] += world if g2 == foot else -world
                 normals[k] += f6[0]
     return forces, normals
+
+
+def one_error_line(stderr: str) -> str:
+    """The one line a CLI printed for a failure (a1_brax.cli_errors): asserts that stderr holds
+    exactly one non-blank line, `error: ...`, and no traceback; returns it."""
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), stderr[-3000:]
+    assert "Traceback" not in stderr
+    return lines[0]

@@ -113,3 +113,45 @@ def test_the_task_index_is_not_saved_and_older_checkpoints_restore(tmp_path):
     held._manager.wait_until_finished()
     restored = checkpoint.CheckpointManager(tmp_path / "held").restore_latest(_training_state(0.0, task=1))
     assert int(restored.update) == 7 and int(restored.env_state.info["task"]) == 1
+
+
+def _small_state(update: int, value: float):
+    """A small TrainingState that CheckpointManager.save takes (actor, log-std, normaliser)."""
+    from a1_brax.train import TrainingState
+
+    params = {"actor": {"w": jnp.full(3, value)}, "log_std": jnp.zeros(2), "critic": {"w": jnp.ones(2)}}
+    return TrainingState(params=params, opt_state=(), normalizer=nets.Normalizer(jnp.zeros(4), jnp.ones(4)),
+                         env_state=jnp.zeros(2), rng=jnp.zeros(2, jnp.uint32), update=jnp.asarray(update, jnp.int32))
+
+
+def test_a_full_disk_during_a_save_keeps_the_previous_checkpoint_and_says_so(tmp_path, monkeypatch):
+    import errno
+    import os
+
+    cfg = load_config("forward", {"ppo.hidden_sizes": [16, 16]})
+    manager = checkpoint.CheckpointManager(tmp_path, resume_dir=tmp_path / "batch")
+    manager.save(_small_state(2, 1.0), cfg)
+    policy = (tmp_path / checkpoint.POLICY_FILE).read_bytes()
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    # The training state's write fails (orbax / tensorstore), as on a full disk.
+    monkeypatch.setattr(checkpoint.ocp.CheckpointManager, "save", full)
+    with pytest.raises(checkpoint.CheckpointError) as caught:
+        manager.save(_small_state(4, 2.0), cfg)
+    assert str(caught.value) == (
+        f"saving checkpoint 4 of {tmp_path} failed (No space left on device); the previous checkpoint, "
+        f"update 2, is kept: free some disk space, then continue from it with --resume {tmp_path / 'batch'}")
+    monkeypatch.undo()
+    # The training state is written, then the disk fills: its policy files fail at their fsync.
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(checkpoint.CheckpointError, match=r"checkpoint 6 of .* is saved, but writing its policy "
+                                                         r"files failed \(No space left on device; policy.msgpack still"):
+        manager.save(_small_state(6, 3.0), cfg)
+    monkeypatch.undo()
+    reopened = checkpoint.CheckpointManager(tmp_path)
+    assert sorted(reopened._manager.all_steps()) == [2, 6]
+    assert (tmp_path / checkpoint.POLICY_FILE).read_bytes() == policy  # whole, the previous one
+    assert sorted(p.name for p in (tmp_path / checkpoint.SNAPSHOT_DIR).iterdir()) == ["000002.msgpack"]
+    assert checkpoint.load_policy(tmp_path)[3] == 2
+    np.testing.assert_array_equal(reopened.restore_latest(_small_state(0, 0.0)).params["actor"]["w"], np.full(3, 3.0))

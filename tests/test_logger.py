@@ -53,3 +53,26 @@ def test_a_last_line_cut_short_is_dropped_and_a_torn_middle_line_named(tmp_path)
     path.write_text("\n".join([lines[0], "{torn", lines[1]]) + "\n")
     with pytest.raises(ValueError, match="line 2: not a JSON record"):
         read_metrics(tmp_path)
+
+
+def test_truncation_rewrites_atomically_and_only_to_drop_lines(tmp_path, monkeypatch):
+    from a1_brax import runfiles
+    from a1_brax.logger import MetricsError, check_metrics
+
+    write_run(tmp_path, 4)
+    path = tmp_path / "metrics.jsonl"
+    text, inode = path.read_text(), path.stat().st_ino
+    assert truncate_metrics(tmp_path, 4) == 0 and path.stat().st_ino == inode  # untouched
+    writes = []
+    monkeypatch.setattr(runfiles, "atomic_write", lambda p, data: writes.append((p, data)))
+    assert truncate_metrics(tmp_path, 2) == 2
+    assert writes == [(path, "".join(line + "\n" for line in text.splitlines()[:2]))]
+    assert path.read_text() == text  # the file itself only ever changes by the atomic rename
+    monkeypatch.undo()
+    path.write_text(text + '{"update": 5, "epi')  # a last line cut short: dropped, though no update is
+    assert truncate_metrics(tmp_path, 9) == 1 and path.read_text() == text
+    path.write_text(text.replace("\n", "\n\n", 1) + "[1, 2]\n" + text.splitlines()[0] + "\n")
+    with pytest.raises(MetricsError, match=r"metrics.jsonl, line 6: a JSON value but not a metrics record"):
+        check_metrics(tmp_path)  # line numbers count the blank line
+    with pytest.raises(MetricsError, match="line 6"):
+        truncate_metrics(tmp_path, 2)
