@@ -22,7 +22,7 @@ forward_speed with its own seeds. One device (the lanes are the batch).
 
 from __future__ import annotations
 
-import argparse
+import contextlib
 import dataclasses
 import datetime
 import json
@@ -34,11 +34,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import __version__, checkpoint, host
+from a1_brax import __version__, checkpoint, host, runfiles
+from a1_brax.cli_errors import ArgumentParser, cli, short_reason
 from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
-from a1_brax.logger import MetricsLogger, truncate_metrics
+from a1_brax.logger import MetricsLogger, check_metrics, truncate_metrics
 from a1_brax.train import (
-    TrainingState, Trainer, add_run_arguments, check_new_run, end_line, make_train, parse_overrides, run_in_chunks)
+    TrainingState, Trainer, add_run_arguments, check_new_run, end_line, make_train, parse_overrides,
+    restore_for_resume, run_in_chunks, writing_run)
 
 LANES_FILE = "lanes.json"
 
@@ -125,11 +127,17 @@ def restore_lanes(lanes: list[Lane], run_dir: Path, fresh: TrainingState) -> Tra
     """Every lane's latest checkpoint, stacked; `fresh` (init_lanes') gives the structure and
     each lane's task index (a lane may have been trained alone, as task 0 of its own env).
     CheckpointError where a lane has none, or the lanes stand at different updates."""
+    managers = [checkpoint.CheckpointManager(run_dir / lane.name, resume_dir=run_dir) for lane in lanes]
+    missing = [lane.name for lane, manager in zip(lanes, managers) if manager.latest_step() is None]
+    if missing:
+        raise checkpoint.CheckpointError(
+            f"lanes {', '.join(missing)} of {run_dir} have no checkpoint while the others have: continue "
+            "each alone (python -m a1_brax.train --resume <run_dir>/<lane>)")
     restored = []
     fresh = jax.device_get(fresh)
-    for i, lane in enumerate(lanes):
+    for i, (lane, manager) in enumerate(zip(lanes, managers)):
         template = lane_state(fresh, i)
-        ts = checkpoint.CheckpointManager(run_dir / lane.name).restore_latest(template)
+        ts = restore_for_resume(manager, template, run_dir / lane.name, lane.cfg)
         info = {**ts.env_state.info, "task": template.env_state.info["task"]}
         restored.append(ts.replace(env_state=ts.env_state.replace(info=info)))
     updates = {lane.name: int(ts.update) for lane, ts in zip(lanes, restored)}
@@ -160,50 +168,80 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
         raise ConfigError(f"--time-limit {time_limit}: give seconds > 0, or 0 for none")
     start = time.time()
     run_dir = Path(run_dir)
-    if not resume:
-        for lane in lanes:
-            check_new_run(run_dir / lane.name, resume=False)
-    trainer, task_index = make_batch_trainer(lanes)
-    states = init_lanes(trainer, lanes, task_index)
-    managers = [checkpoint.CheckpointManager(run_dir / lane.name, keep=lane.cfg.train.keep_checkpoints)
-                for lane in lanes]
-    if resume:
-        states = restore_lanes(lanes, run_dir, states)
-        for lane in lanes:
-            truncate_metrics(run_dir / lane.name, int(states.update[0]))
-        if not quiet:
-            print(f"resumed {len(lanes)} lanes of {run_dir} at update {int(states.update[0])}", flush=True)
-    else:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        lanes_doc = [{"name": lane.name, "task": lane.cfg.task.name, "seed": lane.cfg.train.seed} for lane in lanes]
-        (run_dir / LANES_FILE).write_text(json.dumps(lanes_doc, indent=2) + "\n")
-        for lane in lanes:
-            checkpoint.write_config(run_dir / lane.name, lane.cfg)
     for lane in lanes:
-        host.record(run_dir / lane.name, int(states.update[0]))
+        check_new_run(run_dir / lane.name, resume)
+        if resume:
+            check_metrics(run_dir / lane.name)  # a bad line named before anything is built or changed
+    trainer, task_index = make_batch_trainer(lanes)
+    with _writing_lanes(run_dir, lanes, resume):
+        states = init_lanes(trainer, lanes, task_index)
+        managers = [checkpoint.CheckpointManager(run_dir / lane.name, keep=lane.cfg.train.keep_checkpoints,
+                                                 resume_dir=run_dir) for lane in lanes]
+        restore = resume and any(manager.latest_step() is not None for manager in managers)
+        if resume and not restore and not quiet:  # as train.has_checkpoint
+            print(f"{run_dir} has no checkpoint yet (stopped before its first): starting its lanes again "
+                  f"from update 0 with their {checkpoint.CONFIG_FILE}", flush=True)
+        if restore:
+            states = restore_lanes(lanes, run_dir, states)
+            for lane in lanes:  # the --set values: a later --resume keeps them
+                if lane.cfg != checkpoint.read_config(run_dir / lane.name):
+                    checkpoint.write_config(run_dir / lane.name, lane.cfg)
+            if not quiet:
+                print(f"resumed {len(lanes)} lanes of {run_dir} at update {int(states.update[0])}", flush=True)
+        else:
+            lanes_doc = [{"name": lane.name, "task": lane.cfg.task.name, "seed": lane.cfg.train.seed} for lane in lanes]
+            runfiles.atomic_write(run_dir / LANES_FILE, json.dumps(lanes_doc, indent=2) + "\n")
+            for lane in lanes:
+                checkpoint.write_config(run_dir / lane.name, lane.cfg)
+        for lane in lanes:
+            if resume:
+                truncate_metrics(run_dir / lane.name, int(states.update[0]))
+            host.record(run_dir / lane.name, int(states.update[0]))
 
-    total = lanes[0].cfg.train.num_updates
-    steps_per_update = lanes[0].cfg.env.num_worlds * lanes[0].cfg.train.rollout_steps
-    loggers = [MetricsLogger(run_dir / lane.name, steps_per_update) for lane in lanes]
+        total = lanes[0].cfg.train.num_updates
+        steps_per_update = lanes[0].cfg.env.num_worlds * lanes[0].cfg.train.rollout_steps
+        loggers = [MetricsLogger(run_dir / lane.name, steps_per_update) for lane in lanes]
 
-    def log(first_update, metrics, **times):  # metrics (L, n): each lane's to its own run
-        for i, logger in enumerate(loggers):
-            logger.log_chunk(first_update, {k: v[i] for k, v in metrics.items()}, **times)
+        def log(first_update, metrics, **times):  # metrics (L, n): each lane's to its own run
+            for i, logger in enumerate(loggers):
+                logger.log_chunk(first_update, {k: v[i] for k, v in metrics.items()}, **times)
 
-    def save(states):
-        host = jax.device_get(states)  # one transfer for every lane
-        for i, (lane, manager) in enumerate(zip(lanes, managers)):
-            manager.save(lane_state(host, i), lane.cfg)
+        def save(states):
+            host = jax.device_get(states)  # one transfer for every lane
+            for i, (lane, manager) in enumerate(zip(lanes, managers)):
+                try:
+                    manager.save(lane_state(host, i), lane.cfg)
+                except checkpoint.CheckpointError as err:
+                    if i == 0:  # no lane has saved this update: the message says how to continue
+                        raise
+                    raise checkpoint.CheckpointError(
+                        f"saving checkpoint {int(host.update[i])} of lane {lane.name} failed "
+                        f"({short_reason(err.__cause__ or err)}) after lanes {', '.join(l.name for l in lanes[:i])} "
+                        "had saved theirs: the lanes now stand at different updates, each with its previous "
+                        f"checkpoints kept; fix that, then continue each lane alone (python -m a1_brax.train "
+                        f"--resume {run_dir}/<lane>)") from err
 
-    progress = None if quiet else (lambda update, elapsed, rate, metrics: _progress_line(
-        update, total, rate * len(lanes) * steps_per_update, lanes, metrics))
-    run_chunk = jax.jit(lambda s, n: jax.vmap(lambda ts: trainer.run(ts, n))(s),
-                        static_argnums=1, donate_argnums=0)
-    left = max(time_limit - (time.time() - start), 1e-3) if time_limit > 0 else 0.0  # setup counts
-    states = run_in_chunks(lanes[0].cfg, run_chunk, states, total, save, log, progress, left)
-    for logger in loggers:
-        logger.close()
-    return states
+        progress = None if quiet else (lambda update, elapsed, rate, metrics: _progress_line(
+            update, total, rate * len(lanes) * steps_per_update, lanes, metrics))
+        run_chunk = jax.jit(lambda s, n: jax.vmap(lambda ts: trainer.run(ts, n))(s),
+                            static_argnums=1, donate_argnums=0)
+        left = max(time_limit - (time.time() - start), 1e-3) if time_limit > 0 else 0.0  # setup counts
+        try:
+            return run_in_chunks(lanes[0].cfg, run_chunk, states, total, save, log, progress, left)
+        finally:
+            for logger in loggers:
+                logger.close()
+
+
+@contextlib.contextmanager
+def _writing_lanes(run_dir: Path, lanes: list[Lane], resume: bool):
+    """The block run with the batch's directory and every lane's (a run of its own) locked
+    (`train.writing_run`)."""
+    with contextlib.ExitStack() as locks:
+        locks.enter_context(runfiles.RunLock(run_dir))
+        for lane in lanes:
+            locks.enter_context(writing_run(run_dir / lane.name, resume))
+        yield
 
 
 def read_lanes(run_dir: Path, overrides: dict[str, str]) -> list[Lane]:
@@ -220,8 +258,9 @@ def read_lanes(run_dir: Path, overrides: dict[str, str]) -> list[Lane]:
     return lanes
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Train several tasks and seeds as the lanes of one program.")
+    parser = ArgumentParser(description="Train several tasks and seeds as the lanes of one program.")
     parser.add_argument("--tasks", nargs="+", default=None,
                         help=f"of: {', '.join(available_tasks())} (default: forward)")
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="default: 0")
@@ -230,27 +269,23 @@ def main(argv: list[str] | None = None) -> int:
     add_run_arguments(parser, "env.num_worlds=100")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    try:
-        overrides = parse_overrides(args.overrides)
-        if args.resume is not None:
-            given = [flag for flag, value in (("--tasks", args.tasks), ("--seeds", args.seeds),
-                     ("--profile", args.profile), ("--run-dir", args.run_dir)) if value is not None]
-            if given:
-                raise ConfigError(f"{', '.join(given)} with --resume: a resumed batch keeps its lanes, "
-                                  "configs and directory (change values with --set)")
-            run_dir, lanes = args.resume, read_lanes(args.resume, overrides)
-        else:
-            lanes = lane_configs(args.tasks or ["forward"], args.seeds or [0], overrides, args.profile)
-            stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-            run_dir = args.run_dir or Path("runs") / f"batch-{stamp}"
-        cfg = lanes[0].cfg
-        print(f"run dir {run_dir} | lanes {', '.join(lane.name for lane in lanes)} | {cfg.env.num_worlds} "
-              f"worlds x {cfg.train.rollout_steps} steps x {cfg.train.num_updates} updates each | "
-              f"{jax.devices()[0]}", flush=True)
-        states = run_batch(lanes, Path(run_dir), resume=args.resume is not None, time_limit=args.time_limit)
-    except (ConfigError, checkpoint.CheckpointError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    overrides = parse_overrides(args.overrides)
+    if args.resume is not None:
+        given = [flag for flag, value in (("--tasks", args.tasks), ("--seeds", args.seeds),
+                 ("--profile", args.profile), ("--run-dir", args.run_dir)) if value is not None]
+        if given:
+            raise ConfigError(f"{', '.join(given)} with --resume: a resumed batch keeps its lanes, "
+                              "configs and directory (change values with --set)")
+        run_dir, lanes = args.resume, read_lanes(args.resume, overrides)
+    else:
+        lanes = lane_configs(args.tasks or ["forward"], args.seeds or [0], overrides, args.profile)
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        run_dir = args.run_dir or Path("runs") / f"batch-{stamp}"
+    cfg = lanes[0].cfg
+    print(f"run dir {run_dir} | lanes {', '.join(lane.name for lane in lanes)} | {cfg.env.num_worlds} "
+          f"worlds x {cfg.train.rollout_steps} steps x {cfg.train.num_updates} updates each | "
+          f"{jax.devices()[0]}", flush=True)
+    states = run_batch(lanes, Path(run_dir), resume=args.resume is not None, time_limit=args.time_limit)
     print(end_line(int(states.update[0]), cfg.train.num_updates, run_dir), flush=True)
     return 0
 

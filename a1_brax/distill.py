@@ -23,7 +23,6 @@ is the teachers' mean log-std, not trained. One device.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 from pathlib import Path
@@ -38,11 +37,13 @@ from flax import struct
 
 from a1_brax import __version__, checkpoint, host, resources, tasks
 from a1_brax import networks as nets
+from a1_brax.cli_errors import ArgumentParser, cli
 from a1_brax.config import Config, ConfigError, TaskConfig
 from a1_brax.env import A1Env, make_env
-from a1_brax.logger import MetricsLogger
+from a1_brax.logger import MetricsLogger, check_metrics, truncate_metrics
 from a1_brax.train import (
-    add_run_arguments, check_new_run, config_and_run_dir, end_line, last_values, run_in_chunks)
+    add_run_arguments, check_new_run, config_and_run_dir, end_line, has_checkpoint, last_values,
+    restore_for_resume, run_in_chunks, writing_run)
 
 BASE_OBS = 49  # the observation every task shares; the command's entries follow it
 # What teacher and student must agree on for one's actions to mean the same to the other.
@@ -74,6 +75,9 @@ class DistillState:
 
 def load_teachers(cfg: Config) -> tuple[Teacher, ...]:
     """The `distill.teachers` policies, checked against the student's config."""
+    if not cfg.distill.teachers:
+        raise ConfigError("config key 'distill.teachers' is empty: list the specialists' policy files, e.g. "
+                          "--set \"distill.teachers=['policies/forward_speed.msgpack', 'policies/backward.msgpack']\"")
     teachers = []
     for path in cfg.distill.teachers:
         found = resources.policy_path(path)  # the default teachers are the shipped policies/...
@@ -254,55 +258,65 @@ def make_distiller(cfg: Config) -> Distiller:
     if batch % d.num_minibatches:
         raise ConfigError(f"config key 'distill.num_minibatches' ({d.num_minibatches}) must divide "
                           f"num_worlds * rollout_steps ({batch})")
+    teachers = load_teachers(cfg)  # before the env: a bad teacher is named at once
     optimizer = optax.chain(optax.clip_by_global_norm(cfg.ppo.max_grad_norm), optax.adam(d.learning_rate))
-    return Distiller(cfg=cfg, env=make_env(cfg), teachers=load_teachers(cfg),
+    return Distiller(cfg=cfg, env=make_env(cfg), teachers=teachers,
                      networks=nets.make_networks(12, cfg.ppo), optimizer=optimizer)
 
 
 def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool = False) -> DistillState:
-    """Distils into `run_dir` (a training run's layout), resuming from its latest checkpoint."""
+    """Distils into `run_dir` (a training run's layout), resuming from its latest checkpoint (a
+    run without one starts again from iteration 0, as `train.has_checkpoint` says)."""
+    run_dir = Path(run_dir)
     check_new_run(run_dir, resume)
-    distiller = make_distiller(cfg)
-    manager = checkpoint.CheckpointManager(run_dir, keep=cfg.train.keep_checkpoints)
-    ds = jax.jit(distiller.init)(jax.random.PRNGKey(cfg.train.seed))
     if resume:
-        ds = manager.restore_latest(ds)
-        if not quiet:
-            print(f"resumed {run_dir} at iteration {int(ds.update)}", flush=True)
-    else:
-        checkpoint.write_config(run_dir, cfg)
-    host.record(run_dir, int(ds.update))
-    total = cfg.distill.iterations
+        check_metrics(run_dir)  # a bad line named before anything is built or changed
+    distiller = make_distiller(cfg)
+    with writing_run(run_dir, resume):
+        manager = checkpoint.CheckpointManager(run_dir, keep=cfg.train.keep_checkpoints)
+        restore = has_checkpoint(manager, run_dir, resume, quiet)
+        ds = jax.jit(distiller.init)(jax.random.PRNGKey(cfg.train.seed))
+        if restore:
+            ds = restore_for_resume(manager, ds, run_dir, cfg, state_of=lambda c: jax.eval_shape(
+                make_distiller(c).init, jax.random.PRNGKey(0)))
+            if cfg != checkpoint.read_config(run_dir):
+                checkpoint.write_config(run_dir, cfg)  # the --set values: a later --resume keeps them
+            if not quiet:
+                print(f"resumed {run_dir} at iteration {int(ds.update)}", flush=True)
+        else:
+            checkpoint.write_config(run_dir, cfg)
+        if resume:  # the iterations logged after the checkpoint are run, and logged, again
+            truncate_metrics(run_dir, int(ds.update))
+        host.record(run_dir, int(ds.update))
+        total = cfg.distill.iterations
 
-    def progress_line(update, elapsed, rate, metrics):
-        m = last_values(metrics)
-        return (f"[{update:5d}/{total}] {elapsed:7.1f} s | loss {m['distill/loss']:.4f}"
-                f" | beta {m['distill/teacher_probability']:.2f} | len {m['episode/length']:6.1f}"
-                f" | fall {m['episode/fall_rate']:.2f} | err vx {m['velocity/error_vx']:.2f}"
-                f" wz {m['velocity/error_wz']:.2f}")
+        def progress_line(update, elapsed, rate, metrics):
+            m = last_values(metrics)
+            return (f"[{update:5d}/{total}] {elapsed:7.1f} s | loss {m['distill/loss']:.4f}"
+                    f" | beta {m['distill/teacher_probability']:.2f} | len {m['episode/length']:6.1f}"
+                    f" | fall {m['episode/fall_rate']:.2f} | err vx {m['velocity/error_vx']:.2f}"
+                    f" wz {m['velocity/error_wz']:.2f}")
 
-    run_chunk = jax.jit(distiller.run, static_argnums=1, donate_argnums=0)
-    logger = MetricsLogger(run_dir, cfg.env.num_worlds * cfg.train.rollout_steps)
-    ds = run_in_chunks(cfg, run_chunk, ds, total, save=lambda state: manager.save(state, cfg),
-                       log=logger.log_chunk, progress=None if quiet else progress_line)
-    logger.close()
-    return ds
+        run_chunk = jax.jit(distiller.run, static_argnums=1, donate_argnums=0)
+        logger = MetricsLogger(run_dir, cfg.env.num_worlds * cfg.train.rollout_steps)
+        try:
+            return run_in_chunks(cfg, run_chunk, ds, total, save=lambda state: manager.save(state, cfg),
+                                 log=logger.log_chunk, progress=None if quiet else progress_line)
+        finally:
+            logger.close()
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Distil the paper-task specialists into one omni policy (DAgger).")
+    parser = ArgumentParser(description="Distil the paper-task specialists into one omni policy (DAgger).")
     add_run_arguments(parser, "distill.iterations=200")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    try:
-        cfg, run_dir = config_and_run_dir(args, "omni", "omni-distill")
-        print(f"run dir {run_dir} | {len(cfg.distill.teachers)} teachers | {cfg.env.num_worlds} worlds x "
-              f"{cfg.train.rollout_steps} steps x {cfg.distill.iterations} iterations | {jax.devices()[0]}",
-              flush=True)
-        ds = run_distillation(cfg, run_dir, resume=args.resume is not None)
-    except (ConfigError, checkpoint.CheckpointError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    cfg, run_dir = config_and_run_dir(args, "omni", "omni-distill")
+    print(f"run dir {run_dir} | {len(cfg.distill.teachers)} teachers | {cfg.env.num_worlds} worlds x "
+          f"{cfg.train.rollout_steps} steps x {cfg.distill.iterations} iterations | {jax.devices()[0]}",
+          flush=True)
+    ds = run_distillation(cfg, run_dir, resume=args.resume is not None)
     print(end_line(int(ds.update), cfg.distill.iterations, run_dir), flush=True)
     return 0
 

@@ -39,14 +39,15 @@ from brax.envs.base import State
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from a1_brax import __version__, checkpoint, host, losses, resources
+from a1_brax import __version__, checkpoint, host, losses, resources, runfiles
 from a1_brax import networks as nets
+from a1_brax.cli_errors import ArgumentParser, cli, path_argument
 from a1_brax.config import (
     Config, ConfigError, available_profiles, available_tasks, load_config, with_overrides)
 from a1_brax.config import value as config_value
 from a1_brax.curriculum import curriculum_factor
 from a1_brax.env import A1Env, make_env
-from a1_brax.logger import MetricsLogger, truncate_metrics
+from a1_brax.logger import MetricsLogger, check_metrics, truncate_metrics
 
 
 WORLD_AXIS = "worlds"  # the mesh axis the worlds are split over
@@ -529,6 +530,59 @@ def check_new_run(run_dir: Path, resume: bool) -> None:
             f"{run_dir} already holds a run: continue it with --resume {run_dir}, or pick another --run-dir")
 
 
+@contextlib.contextmanager
+def writing_run(run_dir: Path, resume: bool, hold: bool = True):
+    """The block run with `run_dir`'s one-writer lock held (runfiles.RunLock: a second trainer on
+    it fails naming this one), and `check_new_run` passed again under it (two new runs started
+    at once in one directory: the second fails here). `hold` False: neither (the processes > 0
+    of jax.distributed, whose process 0 holds the lock and writes the config)."""
+    if not hold:
+        yield
+        return
+    with runfiles.RunLock(run_dir):
+        check_new_run(run_dir, resume)
+        yield
+
+
+def has_checkpoint(manager: checkpoint.CheckpointManager, run_dir: Path, resume: bool, quiet: bool) -> bool:
+    """Whether a run restores a checkpoint: when `resume`d and it has one. A run resumed before its
+    first checkpoint (stopped while compiling or in its first chunks) starts again from update 0
+    with its saved config, which says so; the resume drops the metrics lines it had logged."""
+    if not resume:
+        return False
+    if manager.latest_step() is not None:
+        return True
+    if not quiet:
+        print(f"{run_dir} has no checkpoint yet (stopped before its first): starting it again from "
+              f"update 0 with its {checkpoint.CONFIG_FILE}", flush=True)
+    return False
+
+
+def abstract_state(cfg: Config) -> TrainingState:
+    """The shapes and dtypes of a fresh `TrainingState` of `cfg`, on one device (traced, not run)."""
+    one_device = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, devices=1))
+    return jax.eval_shape(make_train(one_device).init, jax.random.PRNGKey(0))
+
+
+def restore_for_resume(manager: checkpoint.CheckpointManager, template, run_dir: Path, cfg: Config,
+                       state_of=abstract_state):
+    """`manager.restore_latest(template)`. Where no checkpoint restores and `cfg` differs from the
+    run's config.json in a way that changes the saved state (`state_of(config)`: its abstract
+    state, compared by `checkpoint.saved_layout`), a CheckpointError naming the keys that differ;
+    where the differences leave the state as it was, the checkpoints' own error (corrupt)."""
+    try:
+        return manager.restore_latest(template)
+    except checkpoint.UnusableCheckpoints as err:
+        saved = checkpoint.read_config(run_dir)
+        differ = checkpoint.config_differences(saved, cfg)
+        if not differ or checkpoint.saved_layout(state_of(saved)) == checkpoint.saved_layout(state_of(cfg)):
+            raise
+        raise checkpoint.CheckpointError(
+            f"the checkpoints of {run_dir} do not fit the config asked for, which differs from the run's "
+            f"{checkpoint.CONFIG_FILE} in {'; '.join(differ)}: resume without those --set overrides, or "
+            "start a new run (train.init_policy warm-starts one from this run's policy.msgpack)") from err
+
+
 def last_values(metrics: dict) -> dict[str, float]:
     """Each metric's value at the chunk's last update (metrics: (n,) arrays)."""
     return {k: float(v[-1]) for k, v in metrics.items()}
@@ -650,46 +704,58 @@ def run_training(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool =
     """Trains `cfg` in `run_dir`, resuming from its latest checkpoint if `resume`.
 
     With several processes (jax.distributed) every process runs this; only process 0 writes
-    the config and the metrics and prints, while all take part in the (collective) checkpoints.
+    the config and the metrics, holds the run's lock and prints, while all take part in the
+    (collective) checkpoints. A resume of a run without a checkpoint starts it again from
+    update 0 (`has_checkpoint`).
     """
+    run_dir = Path(run_dir)
     check_new_run(run_dir, resume)
     init_policy = resources.policy_path(cfg.train.init_policy) if cfg.train.init_policy else None
-    if not resume and init_policy is not None and not init_policy.is_file():
+    if resume:
+        check_metrics(run_dir)  # a bad line is named now, before anything is built or changed
+    elif init_policy is not None and not init_policy.is_file():
         raise checkpoint.CheckpointError(f"train.init_policy: no policy file at {cfg.train.init_policy}")
     trainer = make_train(cfg)
     main_process = jax.process_index() == 0
     quiet = quiet or not main_process
-    manager = checkpoint.CheckpointManager(run_dir, keep=cfg.train.keep_checkpoints)
-    ts = trainer.place(jax.jit(trainer.init)(jax.random.PRNGKey(cfg.train.seed)))
-    if not quiet and trainer.num_devices > 1:
-        print(f"data parallel: {cfg.env.num_worlds // trainer.num_devices} worlds on each of "
-              f"{trainer.num_devices} devices ({jax.process_count()} process(es))", flush=True)
-    if resume:
-        # Restored with the template's shardings; place() moves only what orbax did not.
-        ts = trainer.place(manager.restore_latest(ts))
-        if main_process:
-            truncate_metrics(run_dir, int(ts.update))
-            print(f"resumed {run_dir} at update {int(ts.update)}", flush=True)
-    else:
-        if init_policy is not None:
-            ts = warm_start(trainer, ts, init_policy)
+    with writing_run(run_dir, resume, hold=main_process):
+        manager = checkpoint.CheckpointManager(run_dir, keep=cfg.train.keep_checkpoints)
+        restore = has_checkpoint(manager, run_dir, resume, quiet)
+        ts = trainer.place(jax.jit(trainer.init)(jax.random.PRNGKey(cfg.train.seed)))
+        if not quiet and trainer.num_devices > 1:
+            print(f"data parallel: {cfg.env.num_worlds // trainer.num_devices} worlds on each of "
+                  f"{trainer.num_devices} devices ({jax.process_count()} process(es))", flush=True)
+        if restore:
+            # Restored with the template's shardings; place() moves only what orbax did not.
+            ts = trainer.place(restore_for_resume(manager, ts, run_dir, cfg))
+            if main_process and cfg != checkpoint.read_config(run_dir):
+                checkpoint.write_config(run_dir, cfg)  # the --set values: a later --resume keeps them
             if not quiet:
-                print(f"warm start: actor and log-std from {init_policy}", flush=True)
+                print(f"resumed {run_dir} at update {int(ts.update)}", flush=True)
+        else:
+            if init_policy is not None:
+                ts = warm_start(trainer, ts, init_policy)
+                if not quiet:
+                    print(f"warm start: actor and log-std from {init_policy}", flush=True)
+            if main_process:
+                checkpoint.write_config(run_dir, cfg)
         if main_process:
-            checkpoint.write_config(run_dir, cfg)
-    if main_process:
-        host.record(run_dir, int(ts.update))
-    total = cfg.train.num_updates
-    done_at_start = int(ts.update)
-    steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps
-    progress = None if quiet else (lambda update, elapsed, rate, metrics: _progress_line(
-        update, total, elapsed, update - done_at_start, rate * steps_per_update, last_values(metrics)))
-    logger = MetricsLogger(run_dir, steps_per_update) if main_process else None
-    ts = run_in_chunks(cfg, jax.jit(trainer.run, static_argnums=1, donate_argnums=0), ts, total,
-                       save=lambda state: manager.save(state, cfg),
-                       log=None if logger is None else logger.log_chunk, progress=progress)
-    if logger is not None:
-        logger.close()
+            if resume:
+                truncate_metrics(run_dir, int(ts.update))
+            host.record(run_dir, int(ts.update))
+        total = cfg.train.num_updates
+        done_at_start = int(ts.update)
+        steps_per_update = cfg.env.num_worlds * cfg.train.rollout_steps
+        progress = None if quiet else (lambda update, elapsed, rate, metrics: _progress_line(
+            update, total, elapsed, update - done_at_start, rate * steps_per_update, last_values(metrics)))
+        logger = MetricsLogger(run_dir, steps_per_update) if main_process else None
+        try:
+            ts = run_in_chunks(cfg, jax.jit(trainer.run, static_argnums=1, donate_argnums=0), ts, total,
+                               save=lambda state: manager.save(state, cfg),
+                               log=None if logger is None else logger.log_chunk, progress=progress)
+        finally:
+            if logger is not None:
+                logger.close()
     return ts
 
 
@@ -698,9 +764,11 @@ def add_run_arguments(parser: argparse.ArgumentParser, example: str) -> None:
     parser.add_argument("--profile", default=None, help=f"one of: {', '.join(available_profiles())}")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help=f"override a config value, e.g. --set {example}")
-    parser.add_argument("--run-dir", type=Path, default=None, help="default: runs/<name>-<time>")
-    parser.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
-                        help="continue the run in RUN_DIR from its latest checkpoint")
+    parser.add_argument("--run-dir", type=path_argument, default=None, help="default: runs/<name>-<time>")
+    parser.add_argument("--resume", type=path_argument, default=None, metavar="RUN_DIR",
+                        help="continue the run in RUN_DIR from its latest checkpoint (one that has "
+                             "none yet starts again from update 0) with its saved config; --set values "
+                             "given with it are saved in that config")
 
 
 # What a checkpoint's state or meaning is built from: a resume cannot change it.
@@ -723,33 +791,32 @@ def config_and_run_dir(args: argparse.Namespace, task: str, name: str | None = N
             if config_value(cfg, key) != config_value(saved, key):
                 raise ConfigError(f"config key '{key}' cannot change on --resume (the checkpoints hold "
                                   f"{config_value(saved, key)!r}): start a new run, or warm-start one with train.init_policy")
+        old, new = saved.ppo.critic_learning_rate, cfg.ppo.critic_learning_rate
+        if (old == 0) != (new == 0):  # 0: one optimiser; > 0: a second one, for the critic
+            raise ConfigError(
+                f"config key 'ppo.critic_learning_rate' cannot change from {old!r} to {new!r} on --resume: "
+                "0 and > 0 make different optimiser states (one optimiser, or a second one for the critic); "
+                f"keep it {'0' if old == 0 else '> 0'}, or start a new run")
         return cfg, args.resume
     cfg = load_config(task, overrides, args.profile)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     return cfg, args.run_dir or Path("runs") / f"{name or cfg.task.name}-{stamp}"
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Train the A1 on one of the paper's tasks with PPO.")
+    parser = ArgumentParser(description="Train the A1 on one of the paper's tasks with PPO.")
     parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} (default: forward)")
     add_run_arguments(parser, "env.num_worlds=4096")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    try:
-        if args.resume is not None and args.task is not None:
-            raise ConfigError("--task with --resume: a resumed run keeps its task")
-        cfg, run_dir = config_and_run_dir(args, args.task or "forward")
-    except (ConfigError, checkpoint.CheckpointError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    if args.resume is not None and args.task is not None:
+        raise ConfigError("--task with --resume: a resumed run keeps its task")
+    cfg, run_dir = config_and_run_dir(args, args.task or "forward")
     print(f"run dir {run_dir} | task {cfg.task.name} | {cfg.env.num_worlds} worlds x "
           f"{cfg.train.rollout_steps} steps x {cfg.train.num_updates} updates | {jax.devices()[0]}",
           flush=True)
-    try:
-        ts = run_training(cfg, run_dir, resume=args.resume is not None)
-    except (ConfigError, checkpoint.CheckpointError) as err:  # e.g. train.devices vs the machine
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    ts = run_training(cfg, run_dir, resume=args.resume is not None)
     print(end_line(int(ts.update), cfg.train.num_updates, run_dir), flush=True)
     return 0
 

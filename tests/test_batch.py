@@ -6,12 +6,14 @@ checked to play their own tasks through their metrics."""
 
 import dataclasses
 import json
+import os
 
 import pytest
 
-from a1_brax import batch, checkpoint
+from a1_brax import batch, checkpoint, runfiles
 from a1_brax.config import ConfigError
 from a1_brax.logger import read_metrics
+from conftest import one_error_line
 
 # 5-step episodes in 8-step rollouts: every world resets within each update, so the lanes'
 # metrics cover the steps after an automatic reset too (the world must keep its task there).
@@ -56,6 +58,13 @@ def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys):
     for name in ("forward", "turn_cw"):
         assert checkpoint.read_config(run_dir / name).task.name == name
         assert checkpoint.CheckpointManager(run_dir / name).latest_step() == 1
+    # Another trainer on one of its lanes: refused, nothing changed.
+    with runfiles.RunLock(run_dir / "turn_cw"):
+        assert batch.main(["--resume", str(run_dir)]) == 2
+    assert f"{run_dir / 'turn_cw'} is in use by process {os.getpid()}" in one_error_line(capsys.readouterr().err)
+    # Killed after logging update 2 of a lane but before its checkpoint: logged once, on resume.
+    metrics = run_dir / "forward" / "metrics.jsonl"
+    metrics.write_text(metrics.read_text() + json.dumps({"update": 2, "episode/count": 0.0}) + "\n")
     # Resumed together to the end.
     assert batch.main(["--resume", str(run_dir)]) == 0
     assert f"done: {run_dir}" in capsys.readouterr().out

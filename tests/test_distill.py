@@ -126,6 +126,9 @@ def test_tiny_run_learns_checkpoints_and_resumes_exactly(tmp_path):
     straight = distill.run_distillation(cfg, tmp_path / "straight", quiet=True)
     two = with_iterations(cfg, 2)
     distill.run_distillation(two, tmp_path / "resumed", quiet=True)
+    # killed after logging iteration 3 but before its checkpoint: on resume it is logged once
+    metrics = tmp_path / "resumed" / "metrics.jsonl"
+    metrics.write_text(metrics.read_text() + '{"update": 3, "distill/teacher_probability": 0.25}\n')
     resumed = distill.run_distillation(cfg, tmp_path / "resumed", resume=True, quiet=True)
     for a, b in zip(jax.tree.leaves(straight.params), jax.tree.leaves(resumed.params)):
         np.testing.assert_array_equal(a, b)
