@@ -240,3 +240,11 @@ def path_argument(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("an empty path; give a directory or file name")
     return Path(text)
+
+
+def policy_argument(text: str) -> Path:
+    """An argparse `type` for a policy file or run directory: `path_argument`, then
+    `resources.policy_path` (a relative `policies/...` that is not here names the shipped one)."""
+    from a1_brax import resources  # light, but kept out of this module's imports
+
+    return resources.policy_path(path_argument(text))

@@ -9,29 +9,28 @@ a short run with the `cpu` profile (a few minutes on a CPU; that robot does not 
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import sys
 from pathlib import Path
 
-from a1_brax import __version__, resources
+from a1_brax import __version__, resources, runfiles
 from a1_brax import eval as evaluation
+from a1_brax.cli_errors import ArgumentParser, cli, path_argument
 from a1_brax.config import ConfigError, available_tasks, load_config
 from a1_brax.logger import read_jsonl
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="forward", help=f"one of: {', '.join(available_tasks())}")
     parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--out", type=Path, default=Path("demo"))
+    parser.add_argument("--out", type=path_argument, default=Path("demo"))
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     if args.task not in available_tasks():
-        print(f"error: unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}", file=sys.stderr)
-        return 2
-    out = args.out / args.task
-    out.mkdir(parents=True, exist_ok=True)
+        raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
+    out = runfiles.ensure_writable_dir(args.out / args.task, "--out")
     policy = resources.shipped_policy(args.task)
     if policy.is_file():
         print(f"using the shipped policy {policy}", flush=True)
@@ -42,11 +41,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no shipped policy for {args.task}: training a short CPU run first", flush=True)
         run_dir = out / "run"
         shutil.rmtree(run_dir, ignore_errors=True)
-        try:
-            train.run_training(load_config(args.task, profile="cpu"), run_dir)
-        except ConfigError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
+        train.run_training(load_config(args.task, profile="cpu"), run_dir)
         policy, curves = run_dir, run_dir / "metrics.jsonl"
     if curves.is_file():
         from a1_brax.plots import learning_curves
@@ -59,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {learning_curves(records, out / 'curves.png', f'{args.task} training')}")
     eval_args = ["--task", args.task, "--checkpoint", str(policy), "--episodes", str(args.episodes),
                  "--out", str(out), "--compare-paper", "--video", str(out / f"{args.task}.mp4")]
+    eval_args += ["--debug"] if args.debug else []
     if args.task == "forward_speed":
         eval_args.append("--sweep-speeds")
     return evaluation.main(eval_args)

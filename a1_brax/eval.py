@@ -31,7 +31,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, symmetry, tasks
+from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, runfiles, symmetry, tasks
+from a1_brax.cli_errors import ArgumentParser, cli, path_argument, policy_argument
 from a1_brax.config import (ROBOTS, Config, ConfigError, available_tasks, load_config, paper_randomization,
                             with_overrides)
 from a1_brax.env import A1Env, make_env
@@ -273,7 +274,7 @@ def _plot_sweep(table: list[dict], out_dir: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend()
         fig.tight_layout()
-        fig.savefig(out_dir / name, dpi=120)
+        runfiles.save_figure(fig, out_dir / name, dpi=120)
         plt.close(fig)
 
 
@@ -283,22 +284,23 @@ def _positive_int(text: str) -> int:
     return int(text)
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
+    parser = ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
     parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} "
                         "(checked against the policy; an omni policy runs on any)")
-    parser.add_argument("--checkpoint", type=resources.policy_path, default=None,
+    parser.add_argument("--checkpoint", type=policy_argument, default=None,
                         help="run directory or policy.msgpack (default: the task's shipped policy)")
     parser.add_argument("--step", type=int, default=None,
                         help="evaluate the run's checkpoint of this update (default: its latest policy)")
     parser.add_argument("--episodes", type=_positive_int, default=100)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("--out", type=path_argument, default=None,
                         help="default: <checkpoint dir>/eval, or ./eval for a shipped policy "
                         "(eval-mirrored with --mirror)")
     parser.add_argument("--engine", choices=("mjx", "mujoco", "both"), default="mjx")
     parser.add_argument("--sweep-speeds", action="store_true", help="Fig. 4 (forward_speed only)")
-    parser.add_argument("--video", type=Path, default=None, help="render one episode to FILE (.mp4 or .gif)")
+    parser.add_argument("--video", type=path_argument, default=None, help="render one episode to FILE (.mp4 or .gif)")
     parser.add_argument("--video-steps", type=int, default=500)
     parser.add_argument("--compare-paper", action="store_true")
     parser.add_argument("--robot", choices=ROBOTS, default=None,
@@ -313,25 +315,23 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from a1_brax.train import parse_overrides
 
-    try:
-        if args.task is not None and args.task not in available_tasks():
-            raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
-        if args.checkpoint is None:
-            args.checkpoint = resources.shipped_policy(args.task or "forward")
-            if not args.checkpoint.is_file():
-                raise checkpoint.CheckpointError(f"no shipped policy for {args.task or 'forward'}: "
-                                                 "give --checkpoint RUN_DIR")
-        overrides = parse_overrides(args.overrides)
-        if args.robot is not None:
-            overrides["env.robot"] = args.robot
-        cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, overrides, args.step, args.mirror)
-        if args.sweep_speeds and cfg.task.kind != "speed":  # before the rollouts, not after
-            raise ConfigError(f"--sweep-speeds needs the forward_speed task, not '{cfg.task.name}'")
-    except (ConfigError, checkpoint.CheckpointError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    if args.task is not None and args.task not in available_tasks():
+        raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
+    if args.checkpoint is None:
+        args.checkpoint = resources.shipped_policy(args.task or "forward")
+        if not args.checkpoint.is_file():
+            raise checkpoint.CheckpointError(f"no shipped policy for {args.task or 'forward'}: "
+                                             "give --checkpoint RUN_DIR")
+    overrides = parse_overrides(args.overrides)
+    if args.robot is not None:
+        overrides["env.robot"] = args.robot
+    cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, overrides, args.step, args.mirror)
+    if args.sweep_speeds and cfg.task.kind != "speed":  # before the rollouts, not after
+        raise ConfigError(f"--sweep-speeds needs the forward_speed task, not '{cfg.task.name}'")
     out_dir = args.out or resources.output_dir(args.checkpoint, "eval-mirrored" if args.mirror else "eval")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    runfiles.ensure_writable_dir(out_dir, "--out")  # before the rollouts, not after
+    if args.video is not None:
+        runfiles.ensure_writable_dir(args.video.parent, "--video")
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
     seen_as += " (the policy's mirror image)" if args.mirror else ""
     print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on robot {cfg.env.robot}, "
@@ -354,9 +354,9 @@ def main(argv: list[str] | None = None) -> int:
 
         render.render_policy_video(env, policy, args.video, steps=args.video_steps, seed=args.seed)
         result["video"] = str(args.video)
-    (out_dir / f"{cfg.task.name}.json").write_text(json.dumps(result, indent=2) + "\n")
+    runfiles.atomic_write(out_dir / f"{cfg.task.name}.json", json.dumps(result, indent=2) + "\n")
     table = markdown_rows(rows, args.compare_paper)
-    (out_dir / f"{cfg.task.name}.md").write_text(table)
+    runfiles.atomic_write(out_dir / f"{cfg.task.name}.md", table)
     print(table)
     print(f"wrote {out_dir / (cfg.task.name + '.json')}")
     return 0

@@ -48,10 +48,8 @@ checkpoint exits with 2.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
-import os
 import re
 import sys
 from pathlib import Path
@@ -59,7 +57,8 @@ from typing import Any
 
 import numpy as np
 
-from a1_brax import __version__, checkpoint, networks as nets, resources, tasks
+from a1_brax import __version__, checkpoint, networks as nets, resources, runfiles, tasks
+from a1_brax.cli_errors import ArgumentParser, UserError, cli, path_argument, policy_argument
 from a1_brax.config import Config
 from a1_brax.env import OBS_GROUPS
 from a1_brax.robot import JOINTS, LEGS, STANDING_POSE, TORQUE_LIMIT, load_mj_model
@@ -86,7 +85,7 @@ COMMAND_UNITS = {  # by the command's size (tasks.command_obs_size): units, mean
 }
 
 
-class ExportError(RuntimeError):
+class ExportError(UserError, RuntimeError):
     """The export cannot run: bad arguments, onnx/onnxruntime missing, an unsupported network."""
 
 
@@ -299,13 +298,6 @@ def sidecar_path(out: Path) -> Path:
     return Path(out).with_suffix(".json")
 
 
-def _atomic_write(path: Path, payload: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(payload)
-    os.replace(tmp, path)
-
-
 def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: int = 1024,
                 atol: float = 1e-4, seed: int = 0) -> dict[str, Any]:
     """Writes FILE.onnx and FILE.json from a run directory or policy file; returns the sidecar
@@ -319,6 +311,7 @@ def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: i
     if check_samples < 1:
         raise ExportError(f"--check-samples must be >= 1, got {check_samples}")
     cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
+    runfiles.ensure_writable_dir(out.parent, "--out")
     obs_size = int(np.asarray(normalizer.mean).shape[0])
     expected_obs = sum(size for _, size in OBS_GROUPS) + tasks.command_obs_size(cfg.task)
     if obs_size != expected_obs:
@@ -338,7 +331,7 @@ def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: i
         "joints": json.dumps(action["joints"]),
     }
     model = build_onnx_model(cfg, params, normalizer, metadata)
-    _atomic_write(out, model.SerializeToString())
+    runfiles.atomic_write(out, model.SerializeToString())
 
     diff = max_abs_diff(out, cfg, params, normalizer, check_samples, seed)
     passed = bool(diff <= atol)
@@ -362,20 +355,21 @@ def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: i
         "check": {"max_abs_diff": diff, "samples": check_samples, "seed": seed, "atol": atol,
                   "passed": passed, "reference": "a1_brax.networks.make_policy (JAX), onnxruntime CPU"},
     }
-    _atomic_write(sidecar_path(out), (json.dumps(info, indent=2) + "\n").encode())
+    runfiles.atomic_write(sidecar_path(out), json.dumps(info, indent=2) + "\n")
     if not passed:
         raise CheckFailed(f"ONNX and JAX actions differ by up to {diff:.3g} (> atol {atol:g}); "
                           f"{out} is kept for inspection")
     return info
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         description="Export the deterministic A1 policy (observation normalisation baked in) to ONNX.")
-    parser.add_argument("--checkpoint", type=resources.policy_path, required=True,
+    parser.add_argument("--checkpoint", type=policy_argument, required=True,
                         help="run directory or policy.msgpack (policies/<task>.msgpack: the shipped one)")
     parser.add_argument("--format", choices=FORMATS, default="onnx")
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("--out", type=path_argument, default=None,
                         help="FILE.onnx (default: RUN_DIR/policy.onnx, or X.onnx beside X.msgpack, ./X.onnx "
                              "for a shipped policy); FILE.json is written beside it")
     parser.add_argument("--check-samples", type=int, default=1024,
@@ -387,15 +381,9 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or default_out(args.checkpoint)
     try:
         info = export_onnx(args.checkpoint, out, args.check_samples, args.atol, args.seed)
-    except checkpoint.CheckpointError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except CheckFailed as err:
+    except CheckFailed as err:  # the model is written, but does not act as the policy does
         print(f"error: {err}", file=sys.stderr)
         return 1
-    except ExportError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
     check = info["check"]
     print(f"exported {info['task']['name']} policy (update {info['source']['update']}, "
           f"obs {info['input']['shape'][1]} -> action 12) to {out}")

@@ -30,9 +30,9 @@ that reached it and the mean / std time from the start until they did (s), and t
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -40,7 +40,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import __version__, checkpoint, resources
+from a1_brax import __version__, checkpoint, resources, runfiles
+from a1_brax.cli_errors import ArgumentParser, InputError, cli, path_argument, policy_argument
 from a1_brax.config import ConfigError
 from a1_brax.env import A1Env
 from a1_brax.robot import yaw
@@ -161,16 +162,19 @@ def skill_actor(policies: tuple, gains: PursuitGains):
 
 
 def parse_waypoints(text: str) -> np.ndarray:
-    """(K, 2) waypoints (m) from "x,y x,y ..."; ValueError naming the bad entry."""
+    """(K, 2) waypoints (m) from "x,y x,y ..."; InputError (a ValueError) naming the bad entry."""
     points = []
-    for item in text.split():
+    for k, item in enumerate(text.split(), 1):
         try:
             x, y = (float(v) for v in item.split(","))
         except ValueError:
-            raise ValueError(f"waypoint '{item}' is not 'x,y' (metres, e.g. \"2,0 2,2\")") from None
+            raise InputError(f"waypoint {k} '{item}' is not 'x,y' (metres, e.g. \"2,0 2,2\")") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InputError(f"waypoint {k} '{item}' is not finite: give each waypoint as x,y in metres "
+                             "(e.g. \"2,0 2,2\")")
         points.append((x, y))
     if not points:
-        raise ValueError("no waypoints given (e.g. --waypoints \"2,0 2,2 0,2\")")
+        raise InputError("no waypoints given (e.g. --waypoints \"2,0 2,2 0,2\")")
     return np.array(points, np.float64)
 
 
@@ -275,26 +279,28 @@ def plot_paths(waypoints: np.ndarray, paths: np.ndarray, reach_radius: float, pa
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    runfiles.save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Drive an omni A1 policy through waypoints with a pursuit law.")
+    parser = ArgumentParser(description="Drive an omni A1 policy through waypoints with a pursuit law.")
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--checkpoint", type=resources.policy_path, help="omni run directory or policy.msgpack")
-    source.add_argument("--skills", type=resources.policy_path, metavar="DIR",
+    source.add_argument("--checkpoint", type=policy_argument, help="omni run directory or policy.msgpack")
+    source.add_argument("--skills", type=policy_argument, metavar="DIR",
                         help=f"instead of omni: the specialists {', '.join(SKILLS)} (DIR/<task>.msgpack, "
                              "e.g. policies), one picked per step by the pursuit command")
     parser.add_argument("--waypoints", required=True,
-                        help='"x,y x,y ..." in m, in the start frame (start at 0,0 facing +x)')
+                        help='"x,y x,y ..." in m, in the start frame (start at 0,0 facing +x); a first '
+                             'waypoint with a minus sign reads as --waypoints "-1,0" or --waypoints=-1,0')
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--max-steps", type=int, default=3000, help="control steps per trial")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("--out", type=path_argument, default=None,
                         help="default: <checkpoint dir>/navigate, ./navigate for the shipped policies")
-    parser.add_argument("--video", type=Path, default=None, help="render the first trial to FILE (.mp4 or .gif)")
+    parser.add_argument("--video", type=path_argument, default=None, help="render the first trial to FILE (.mp4 or .gif)")
     parser.add_argument("--paper-commands", action="store_true",
                         help="send the omni policy the pursuit command snapped to a paper command "
                              "(walk straight or turn on the spot at 1 rad/s), as --skills picks them")
@@ -304,33 +310,31 @@ def main(argv: list[str] | None = None) -> int:
     from a1_brax.eval import load_for_eval
 
     gains = PursuitGains()
-    try:
-        if args.trials < 1 or args.max_steps < 1:
-            raise ConfigError(f"--trials and --max-steps must be >= 1, got {args.trials} and {args.max_steps}")
-        waypoints = parse_waypoints(args.waypoints)
-        overrides = {"task.resample_every": 0, "env.episode_length": args.max_steps,
-                     "env.arena_half_size": float(np.abs(waypoints).max()) + ARENA_MARGIN}
-        if args.skills is not None:
-            loaded = [load_for_eval(args.skills / f"{task}.msgpack", task, overrides) for task in SKILLS]
-            cfg, env, _, update = loaded[0]
-            act = skill_actor(tuple(policy for _, _, policy, _ in loaded), gains)
-            source = args.skills
-        else:
-            cfg, env, policy, update = load_for_eval(args.checkpoint, None, overrides)
-            if cfg.task.kind != "omni":
-                raise checkpoint.CheckpointError(
-                    f"{args.checkpoint} holds a policy for task '{cfg.task.name}' ({env.observation_size} "
-                    "observations); navigation needs an omni policy (52 observations ending in the command "
-                    "(V_x^, V_y^, W_z^)): make train TASK=omni, or --skills policies")
-            act = omni_actor(env, policy)
-            if args.paper_commands:
-                act = snapped_actor(act, gains)
-            source = args.checkpoint
-    except (ValueError, ConfigError, checkpoint.CheckpointError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    if args.trials < 1 or args.max_steps < 1:
+        raise ConfigError(f"--trials and --max-steps must be >= 1, got {args.trials} and {args.max_steps}")
+    waypoints = parse_waypoints(args.waypoints)
+    overrides = {"task.resample_every": 0, "env.episode_length": args.max_steps,
+                 "env.arena_half_size": float(np.abs(waypoints).max()) + ARENA_MARGIN}
+    if args.skills is not None:
+        loaded = [load_for_eval(args.skills / f"{task}.msgpack", task, overrides) for task in SKILLS]
+        cfg, env, _, update = loaded[0]
+        act = skill_actor(tuple(policy for _, _, policy, _ in loaded), gains)
+        source = args.skills
+    else:
+        cfg, env, policy, update = load_for_eval(args.checkpoint, None, overrides)
+        if cfg.task.kind != "omni":
+            raise checkpoint.CheckpointError(
+                f"{args.checkpoint} holds a policy for task '{cfg.task.name}' ({env.observation_size} "
+                "observations); navigation needs an omni policy (52 observations ending in the command "
+                "(V_x^, V_y^, W_z^)): make train TASK=omni, or --skills policies")
+        act = omni_actor(env, policy)
+        if args.paper_commands:
+            act = snapped_actor(act, gains)
+        source = args.checkpoint
     out_dir = args.out or resources.output_dir(source, "navigate")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    runfiles.ensure_writable_dir(out_dir, "--out")  # before the trials, not after
+    if args.video is not None:
+        runfiles.ensure_writable_dir(args.video.parent, "--video")
     print(f"navigating {len(waypoints)} waypoints (policy after {update} updates) on {jax.devices()[0]}: "
           f"{args.trials} trials of up to {args.max_steps} steps, k_c = 1", flush=True)
     trials = run_trials(env, act, waypoints, args.trials, args.max_steps, gains, args.seed,
@@ -348,9 +352,9 @@ def main(argv: list[str] | None = None) -> int:
         frames = render.render_frames(env, trials["qpos"][0], every=every)
         render.write_video(frames, args.video, fps=1.0 / (cfg.env.ctrl_dt * every))
         result["video"] = str(args.video)
-    (out_dir / "navigate.json").write_text(json.dumps(result, indent=2) + "\n")
+    runfiles.atomic_write(out_dir / "navigate.json", json.dumps(result, indent=2) + "\n")
     table = markdown(summary)
-    (out_dir / "navigate.md").write_text(table)
+    runfiles.atomic_write(out_dir / "navigate.md", table)
     print(table)
     print(f"wrote {out_dir / 'navigate.json'}, {figure}")
     return 0

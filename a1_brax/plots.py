@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from a1_brax import __version__, rewards
+from a1_brax import __version__, rewards, runfiles
+from a1_brax.cli_errors import ArgumentParser, UserError, cli, path_argument
 from a1_brax.logger import read_metrics
 
 
@@ -57,28 +57,24 @@ def learning_curves(records: list[dict], out_png: Path, title: str = "") -> Path
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110)
+    out_png = runfiles.save_figure(fig, Path(out_png), dpi=110)
     plt.close(fig)
     return out_png
 
 
+@cli
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--out", type=Path, default=None)
+    parser = ArgumentParser(description=__doc__)
+    parser.add_argument("run_dir", type=path_argument)
+    parser.add_argument("--out", type=path_argument, default=None)
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    try:
-        records = read_metrics(args.run_dir)
-    except (FileNotFoundError, ValueError) as err:  # none, or both plain and gzipped
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    records = read_metrics(args.run_dir)  # none, a bad line or both plain and gzipped: one error line
     if not records:
-        print(f"error: {args.run_dir} has no metrics yet (no chunk of updates has finished)", file=sys.stderr)
-        return 2
-    out = learning_curves(records, args.out or args.run_dir / "curves.png", str(args.run_dir))
+        raise UserError(f"{args.run_dir} has no metrics yet (no chunk of updates has finished); try again later")
+    out = args.out or args.run_dir / "curves.png"
+    runfiles.ensure_writable_dir(out.parent, "--out")
+    out = learning_curves(records, out, str(args.run_dir))
     print(f"wrote {out}")
     return 0
 

@@ -14,6 +14,7 @@ import jax
 import mujoco
 import numpy as np
 
+from a1_brax import runfiles
 from a1_brax.env import A1Env
 
 
@@ -48,18 +49,19 @@ def render_frames(env: A1Env, qpos: np.ndarray, width: int = 480, height: int = 
 
 
 def write_video(frames: list[np.ndarray], path: Path, fps: float) -> None:
+    """Writes `frames` to `path` (.gif, else through ffmpeg), whole or not at all (`runfiles.replacing`)."""
     import imageio.v2 as imageio
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() == ".gif":
-        imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
-        return
-    with warnings.catch_warnings():
-        # imageio-ffmpeg starts ffmpeg with fork + exec; JAX warns on any fork, but the child
-        # execs at once and never touches JAX's threads.
-        warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
-        imageio.mimsave(path, frames, fps=fps, macro_block_size=8)
+    with runfiles.replacing(path) as tmp:
+        if path.suffix.lower() == ".gif":
+            imageio.mimsave(tmp, frames, duration=1.0 / fps, loop=0)
+            return
+        with warnings.catch_warnings():
+            # imageio-ffmpeg starts ffmpeg with fork + exec; JAX warns on any fork, but the child
+            # execs at once and never touches JAX's threads.
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+            imageio.mimsave(tmp, frames, fps=fps, macro_block_size=8)
 
 
 def render_policy_video(env: A1Env, policy, path: Path, steps: int = 500, seed: int = 0,
