@@ -248,7 +248,7 @@ def read_lanes(run_dir: Path, overrides: dict[str, str]) -> list[Lane]:
     """The lanes of the batch in `run_dir`, each with its saved config and the overrides."""
     path = Path(run_dir) / LANES_FILE
     if not path.is_file():
-        raise checkpoint.CheckpointError(f"{run_dir} is not a batch run (no {LANES_FILE})")
+        raise checkpoint.CheckpointError(checkpoint.missing_start_file(run_dir, LANES_FILE, "a batch run"))
     try:
         names = [entry["name"] for entry in json.loads(path.read_text())]
     except (ValueError, KeyError, TypeError) as err:

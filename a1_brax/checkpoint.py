@@ -62,7 +62,7 @@ def write_config(run_dir: Path, cfg: Config) -> None:
 def read_config(run_dir: Path) -> Config:
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
-        raise CheckpointError(f"{run_dir} is not a run directory ({CONFIG_FILE} is missing): give the directory of a run")
+        raise CheckpointError(missing_start_file(run_dir, CONFIG_FILE, "a run"))
     try:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
@@ -75,6 +75,17 @@ def read_config(run_dir: Path) -> Config:
         return config_from_dict(data)
     except ConfigError as err:
         raise CheckpointError(f"{path} is corrupt or from an incompatible version: {err}") from err
+
+
+def missing_start_file(run_dir: Path, name: str, what: str) -> str:
+    """The message for a --resume of `run_dir` without its `name` (config.json, a batch's
+    lanes.json), which a run writes once it is set up: a directory with a run.lock is a run
+    stopped before that (nothing of it to keep, the same command starts it again); any other is
+    not `what`."""
+    if (Path(run_dir) / runfiles.LOCK_FILE).is_file():
+        return (f"{run_dir} holds no {name}: the run in it was stopped while it was being set up, before "
+                "anything worth keeping; start it again with the command that made it (the same --run-dir)")
+    return f"{run_dir} is not {what} directory ({name} is missing): give the directory of {what}"
 
 
 def config_differences(run: Config, requested: Config) -> list[str]:

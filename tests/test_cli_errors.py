@@ -190,6 +190,30 @@ def test_a_bad_line_in_the_middle_of_the_metrics_is_named_and_kept(tmp_path, cap
     assert sorted(p.name for p in run.iterdir()) == ["config.json", "metrics.jsonl"]
 
 
+def test_a_run_stopped_while_being_set_up_is_started_again_by_its_command(tmp_path, capsys):
+    """Killed before its config.json (a batch: lanes.json) was written, a run directory holds its
+    run.lock and orbax's empty folder: --resume says to run the first command again, which may
+    start there."""
+    from a1_brax import runfiles
+
+    run, lanes = tmp_path / "run", tmp_path / "batch"
+    for directory in (run, lanes, lanes / "forward"):
+        (directory / "checkpoints").mkdir(parents=True)  # what a process killed there leaves
+        (directory / runfiles.LOCK_FILE).write_text(json.dumps({"pid": 2 ** 22 + 1, "command": "train"}) + "\n")
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    for main, directory in ((train.main, run), (distill.main, run), (batch.main, lanes)):
+        assert main(["--resume", str(directory)]) == 2
+        line = one_error_line(capsys.readouterr().err)
+        assert f"{directory} holds no {'lanes' if directory == lanes else 'config'}.json: the run in it was " \
+               "stopped while it was being set up" in line
+        assert "start it again with the command that made it (the same --run-dir)" in line
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+    for directory in (run, lanes / "forward"):  # what a new run checks before it starts there
+        train.check_new_run(directory, resume=False)
+        with runfiles.RunLock(directory):
+            pass
+
+
 def test_navigate_names_a_non_finite_waypoint_and_takes_negative_ones(tmp_path, capsys):
     nowhere = str(tmp_path / "nowhere")
     for waypoints, bad in (("1,0 nan,0", "waypoint 2 'nan,0'"), ("inf,1", "waypoint 1 'inf,1'")):
