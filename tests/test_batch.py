@@ -5,12 +5,13 @@ experiments/batch_equivalence.py (three compiles: too slow for the suite); here 
 checked to play their own tasks through their metrics."""
 
 import dataclasses
+import errno
 import json
 import os
 
 import pytest
 
-from a1_brax import batch, checkpoint, runfiles
+from a1_brax import batch, checkpoint, runfiles, train
 from a1_brax.config import ConfigError
 from a1_brax.logger import read_metrics
 from conftest import one_error_line
@@ -44,7 +45,7 @@ def test_cli_rejects_tasks_that_cannot_share_an_env(tmp_path, capsys):
     assert code == 2 and "cannot share one env" in capsys.readouterr().err
 
 
-def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys):
+def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys, monkeypatch):
     run_dir = tmp_path / "batch"
     # A time limit of 1 s: the first chunk (compile included) passes it, so the batch stops there.
     assert batch.main(["--tasks", "forward", "turn_cw", "--run-dir", str(run_dir), "--time-limit", "1",
@@ -65,8 +66,26 @@ def test_cli_trains_lanes_as_runs_stops_on_time_and_resumes(tmp_path, capsys):
     # Killed after logging update 2 of a lane but before its checkpoint: logged once, on resume.
     metrics = run_dir / "forward" / "metrics.jsonl"
     metrics.write_text(metrics.read_text() + json.dumps({"update": 2, "episode/count": 0.0}) + "\n")
-    # Resumed together to the end.
-    assert batch.main(["--resume", str(run_dir)]) == 0
+    # Resumed together to the end, where the disk is full when turn_cw (after forward) saves.
+    save = checkpoint.ocp.CheckpointManager.save
+
+    def full_for_turn_cw(self, *args, **kwargs):
+        if "turn_cw" in str(self.directory):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return save(self, *args, **kwargs)
+    monkeypatch.setattr(checkpoint.ocp.CheckpointManager, "save", full_for_turn_cw)
+    assert batch.main(["--resume", str(run_dir)]) == 2
+    assert one_error_line(capsys.readouterr().err) == (
+        "error: saving checkpoint 2 of lane turn_cw failed (No space left on device) after lanes forward "
+        "had saved theirs: the lanes now stand at different updates, each with its previous checkpoints "
+        f"kept; fix that, then continue each lane alone (python -m a1_brax.train --resume {run_dir}/<lane>)")
+    monkeypatch.undo()
+    assert [checkpoint.CheckpointManager(run_dir / name).latest_step() for name in ("forward", "turn_cw")] == [2, 1]
+    assert checkpoint.load_policy(run_dir / "turn_cw")[3] == 1
+    # Space freed, turn_cw continues alone to the end.
+    assert train.main(["--resume", str(run_dir / "turn_cw")]) == 0
+    assert f"done: {run_dir / 'turn_cw'}" in capsys.readouterr().out
+    assert batch.main(["--resume", str(run_dir)]) == 0  # the lanes stand together again: done
     assert f"done: {run_dir}" in capsys.readouterr().out
     for name in ("forward", "turn_cw"):
         records = read_metrics(run_dir / name)

@@ -76,3 +76,38 @@ def test_truncation_rewrites_atomically_and_only_to_drop_lines(tmp_path, monkeyp
         check_metrics(tmp_path)  # line numbers count the blank line
     with pytest.raises(MetricsError, match="line 6"):
         truncate_metrics(tmp_path, 2)
+
+
+# A resume's truncation in a process of its own, which SIGKILLs itself at the instant the new
+# file would replace the old one (the worst moment): a1_brax.logger alone, without the package's
+# heavy imports.
+KILLED_MID_TRUNCATION = """
+import os, signal, sys, types
+package = types.ModuleType("a1_brax")
+package.__path__ = [sys.argv[2]]
+sys.modules["a1_brax"] = package
+from a1_brax.logger import truncate_metrics
+os.replace = lambda src, dst: os.kill(os.getpid(), signal.SIGKILL)
+truncate_metrics(sys.argv[1], 2)
+"""
+
+
+def test_a_kill_during_the_truncation_leaves_the_metrics_whole(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from a1_brax import logger
+
+    write_run(tmp_path, 4)
+    path = tmp_path / "metrics.jsonl"
+    text = path.read_text()
+    killed = subprocess.run([sys.executable, "-c", KILLED_MID_TRUNCATION, str(tmp_path),
+                             os.path.dirname(logger.__file__)], timeout=120)
+    assert killed.returncode == -signal.SIGKILL
+    assert path.read_text() == text  # every line, not a part of the new file
+    left = [p for p in tmp_path.iterdir() if ".tmp" in p.name]  # the write cut short, to delete
+    assert len(left) == 1 and left[0].read_text() == "".join(l + "\n" for l in text.splitlines()[:2])
+    assert truncate_metrics(tmp_path, 2) == 2  # the next resume's truncation goes through
+    assert [r["update"] for r in read_metrics(tmp_path)] == [1, 2]

@@ -56,7 +56,7 @@ def test_replacing_keeps_the_suffix_for_format_sniffing_writers(tmp_path):
 def test_append_line_drops_a_torn_last_line(tmp_path):
     path = tmp_path / "hosts.jsonl"
     runfiles.append_line(path, '{"update": 0}')
-    path.write_text(path.read_text() + '{"update": 4, "pack')  # a kill mid-write, before atomic writes
+    path.write_text(path.read_text() + '{"update": 4, "pack')  # a last line cut short (a copy or a disk fault)
     runfiles.append_line(path, '{"update": 4}\n')
     assert path.read_text() == '{"update": 0}\n{"update": 4}\n'
 

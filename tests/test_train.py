@@ -258,14 +258,18 @@ def test_cli_trains_resumes_and_rejects_bad_input(cli_run, tmp_path, capsys):
     assert train.main(["--task", "forward", "--set", "curriculum.schedule=cubic"]) == 2
     assert "allowed values" in capsys.readouterr().err
     assert train.main(["--resume", str(tmp_path / "nowhere")]) == 2
-    # a resume keeps its task, directory and what its checkpoints are built from
+    assert "nowhere is not a run directory (config.json is missing)" in one_error_line(capsys.readouterr().err)
+    # a resume keeps its task, directory and what its checkpoints are built from: refused, the
+    # key named, nothing written
+    before = _kept(run_dir)
     for extra, words in ((["--task", "backward"], "--task with --resume"),
                          (["--profile", "fast"], "--profile with --resume"),
                          (["--set", "env.num_worlds=16"], "'env.num_worlds' cannot change on --resume"),
                          (["--set", "ppo.critic_learning_rate=0.001"],
                           "'ppo.critic_learning_rate' cannot change from 0.0 to 0.001 on --resume")):
         assert train.main(["--resume", str(run_dir)] + extra) == 2
-        assert words in capsys.readouterr().err
+        assert words in one_error_line(capsys.readouterr().err)
+    assert _kept(run_dir) == before
     (tmp_path / "afile").write_text("")
     assert train.main(args + ["--run-dir", str(tmp_path / "afile")]) == 2
     assert "is a file, not a run directory" in capsys.readouterr().err
