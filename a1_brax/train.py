@@ -457,8 +457,12 @@ def warm_start(trainer: Trainer, ts: TrainingState, policy_path: Path) -> Traini
     The loaded policy must have this run's hidden sizes and activation, and its observations
     must be the first ones of this run's (the 49 of every task come first; a task's command is
     appended after them): the inputs it lacks (e.g. omni's 3-vector command after a `forward`
-    policy's 49) get zero weights, so the warm-started policy acts exactly as the loaded one
-    until training changes it. Raises `CheckpointError` naming what does not match.
+    policy's 49) get zero weights. Where this run normalises an observation with another mean
+    or std (another robot model stands at another height), the first layer takes the change:
+    with x = (obs - mean) / std, its kernel rows scale by std / std_loaded and its bias gains
+    ((mean - mean_loaded) / std_loaded) @ kernel. So the warm-started policy acts exactly as the
+    loaded one until training changes it (unless a normalised observation reaches the clip,
+    networks.OBS_CLIP). Raises `CheckpointError` naming what does not match.
     """
     loaded_cfg, loaded, normalizer, _ = checkpoint.load_policy(policy_path)
     old = np.asarray(normalizer.mean).shape[0]
@@ -468,15 +472,18 @@ def warm_start(trainer: Trainer, ts: TrainingState, policy_path: Path) -> Traini
             raise checkpoint.CheckpointError(
                 f"{policy_path} has ppo.{key} = {getattr(loaded_cfg.ppo, key)!r}, this run "
                 f"{getattr(trainer.cfg.ppo, key)!r}: set ppo.{key} to match to warm-start from it")
-    mean, std = (np.asarray(a) for a in trainer.env.obs_normalizer())
-    if old > new or not (np.allclose(normalizer.mean, mean[:old]) and np.allclose(normalizer.std, std[:old])):
+    if old > new:
         raise checkpoint.CheckpointError(
-            f"{policy_path} observes {old} values with another normalisation than this run's first "
-            f"{min(old, new)} (of {new}): its observations are not a prefix of this task's")
+            f"{policy_path} observes {old} values, more than this run's {new}: its observations "
+            "are not a prefix of this task's")
+    mean, std = (np.asarray(a, np.float64)[:old] for a in trainer.env.obs_normalizer())
+    mean_loaded, std_loaded = np.asarray(normalizer.mean, np.float64), np.asarray(normalizer.std, np.float64)
     actor = jax.tree.map(np.asarray, loaded["actor"])
-    first = actor["params"]["Dense_0"]["kernel"]
-    actor["params"]["Dense_0"]["kernel"] = np.concatenate(
-        [first, np.zeros((new - old, first.shape[1]), first.dtype)])
+    first = actor["params"]["Dense_0"]
+    kernel = first["kernel"].astype(np.float64)  # (old, hidden)
+    first["bias"] = (first["bias"] + ((mean - mean_loaded) / std_loaded) @ kernel).astype(first["bias"].dtype)
+    first["kernel"] = np.concatenate([kernel * (std / std_loaded)[:, None],
+                                      np.zeros((new - old, kernel.shape[1]))]).astype(first["kernel"].dtype)
     shapes = lambda tree: jax.tree.map(np.shape, tree)  # shapes only: nothing leaves the device
     if shapes(actor) != shapes(ts.params["actor"]):
         raise checkpoint.CheckpointError(f"{policy_path}: actor parameters {shapes(actor)} do not "

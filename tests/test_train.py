@@ -436,6 +436,24 @@ def test_warm_start_omni_acts_as_the_loaded_forward_policy(forward_policy_file):
     assert int(adam.count) == 0 and all(float(jnp.abs(m).max()) == 0 for m in jax.tree.leaves(adam.mu))
 
 
+def test_warm_start_folds_another_normalisation_into_the_first_layer(forward_policy_file, tiny, tmp_path):
+    """A policy saved with another observation mean and std (another robot model's standing
+    height) acts, after the warm start, as it did under its own normalisation."""
+    _, loaded = forward_policy_file
+    cfg, trainer, _, _ = tiny
+    mean, std = (np.asarray(a) for a in trainer.env.obs_normalizer())
+    rng = np.random.default_rng(1)
+    other = nets.Normalizer(mean=jnp.asarray(mean + 0.1 * rng.normal(size=mean.shape), jnp.float32),
+                            std=jnp.asarray(std * rng.uniform(0.8, 1.25, size=std.shape), jnp.float32))
+    path = tmp_path / "other-normalisation.msgpack"
+    checkpoint.save_policy(path, cfg, loaded, other, update=7)
+    ts = train.warm_start(trainer, _fresh_state(trainer, seed=6), path)
+    obs = jnp.asarray(mean + std * 0.5 * rng.normal(size=(16, mean.shape[0])), jnp.float32)
+    got, _ = nets.action_distribution(trainer.networks, ts.normalizer, ts.params, obs)
+    want, _ = nets.action_distribution(trainer.networks, other, loaded, obs)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-4, atol=1e-5)
+
+
 def test_warm_start_rejects_a_policy_that_does_not_fit(forward_policy_file, tiny):
     path, _ = forward_policy_file
     wider = train.make_train(load_config("omni", {**TINY, "ppo.hidden_sizes": [64, 64]}))
