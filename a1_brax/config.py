@@ -59,6 +59,7 @@ class ObsScaleConfig:
 class EnvConfig:
     # The robot model (`ROBOTS`): assets/<robot>/scene.xml, adapted at load time (robot.py).
     robot: str
+    impl: str  # MJX implementation: "jax" (MJX-JAX) or "warp" (MuJoCo Warp; a1_brax/backend.py)
     num_worlds: int
     episode_length: int
     ctrl_dt: float
@@ -257,6 +258,7 @@ PAPER_TASKS = ("forward", "forward_speed", "backward", "turn_cw", "turn_ccw")
 TASKS = PAPER_TASKS + ("omni",)
 ALLOWED = {
     "env.robot": ROBOTS,
+    "env.impl": ("jax", "warp"),
     "env.previous_joints": ("targets", "measured"),
     "curriculum.schedule": ("linear", "power", "constant"),
     "ppo.activation": ("elu", "relu", "tanh", "swish"),

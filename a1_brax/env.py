@@ -46,7 +46,7 @@ import numpy as np
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-from a1_brax import randomization, rewards, tasks
+from a1_brax import backend, randomization, rewards, tasks
 from a1_brax.config import Config, ConfigError, TaskConfig
 from a1_brax.robot import Measurements, Robot, load_robot, measure, roll_pitch
 
@@ -259,7 +259,7 @@ class A1Env(Env):
         every derived quantity (contacts, forces) is consistent and laid out as MJX lays it."""
         robot = self.robot
         qpos = jnp.asarray(robot.settled_qpos)
-        data = mjx.make_data(robot.mjx_model, impl="jax")
+        data = backend.make_data(robot.mj_model, self.cfg.env.impl, self.cfg.env.num_worlds)
         target = jnp.asarray(robot.standing_pose)
         data = data.replace(qpos=qpos, ctrl=robot.pd_torque(target, qpos, data.qvel))
         return jax.jit(mjx.forward)(robot.mjx_model, data)

@@ -17,7 +17,7 @@ import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import support as mjx_support
 
-from a1_brax import resources
+from a1_brax import backend, resources
 from a1_brax.config import ROBOTS, EnvConfig
 
 LEGS = ("FR", "FL", "RR", "RL")
@@ -193,7 +193,7 @@ def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
     return Robot(
         name=env_cfg.robot,
         mj_model=model,
-        mjx_model=mjx.put_model(model, impl="jax"),
+        mjx_model=backend.put_model(model, env_cfg.impl),
         joint_lower=model.jnt_range[joints, 0].copy(),
         joint_upper=model.jnt_range[joints, 1].copy(),
         standing_pose=STANDING_POSE.copy(),

@@ -116,6 +116,8 @@ def test_bad_allowed_value_lists_allowed_values():
         assert allowed in msg
     with pytest.raises(ConfigError, match=r"ppo\.adam_moments.*'carry', 'reset'"):
         load_config("forward", {"ppo.adam_moments": "zero"})
+    with pytest.raises(ConfigError, match=r"env\.impl.*'jax', 'warp'"):
+        load_config("forward", {"env.impl": "cuda"})
 
 
 def test_bad_direction():
