@@ -118,9 +118,28 @@ def constraint_capacity(mj_model: mujoco.MjModel) -> int:
 
 
 def put_model(mj_model: mujoco.MjModel, impl: str) -> mjx.Model:
-    """The `mjx.Model` of `mj_model` for the implementation `impl` (one of `IMPLS`)."""
+    """The `mjx.Model` of `mj_model` for the implementation `impl` (one of `IMPLS`).
+
+    For "warp", without MuJoCo Warp's notes that the solver or its line search used all their
+    iterations: the env runs a fixed few (`env.solver_iterations`, `env.ls_iterations`) on
+    purpose, and MuJoCo Warp would print the note from its kernels for every world on every
+    substep. Its notes on overflowing buffers (contacts past `naconmax`, rows past `njmax`) stay.
+    MJX has no public setting for this: it is the Warp option `warn_overflow` (`_quiet_solver`).
+    """
     _check_installed(impl)
-    return mjx.put_model(mj_model, impl=impl)
+    model = mjx.put_model(mj_model, impl=impl)
+    return _quiet_solver(model) if impl == "warp" else model
+
+
+def _quiet_solver(model: mjx.Model) -> mjx.Model:
+    """`model` (MJX-Warp) with the solver's and line search's iteration-limit notes turned off:
+    the one place the package sets an MJX implementation field (`Option._impl`), as MuJoCo
+    Warp's documentation does (`m.opt.warn_overflow &= ~OverflowType.ITERATIONS`)."""
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType
+
+    option = model.opt._impl
+    quiet = int(option.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+    return model.replace(opt=model.opt.replace(_impl=option.replace(warn_overflow=quiet)))
 
 
 def make_data(mj_model: mujoco.MjModel, impl: str, num_worlds: int) -> mjx.Data:

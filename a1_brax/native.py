@@ -11,6 +11,7 @@ artefacts shows up as a gap between the two engines' rows.
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -19,7 +20,7 @@ import numpy as np
 
 from a1_brax import randomization, rewards, tasks
 from a1_brax.env import A1Env
-from a1_brax.robot import CONTACT_FORCE_THRESHOLD, TORQUE_LIMIT, Measurements, floor_clearance
+from a1_brax.robot import TORQUE_LIMIT, Measurements, measure
 
 
 _MUJOCO_DEFAULTS = mujoco.MjModel.from_xml_string("<mujoco/>").opt
@@ -33,44 +34,11 @@ def converge_solver(model: mujoco.MjModel) -> None:
         setattr(model.opt, field, getattr(_MUJOCO_DEFAULTS, field))
 
 
-def measure_native(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData) -> dict:
-    """One world's `Measurements` fields as numpy arrays, read off native MuJoCo data."""
-    robot = env.robot
-    qpos, qvel = data.qpos.copy(), data.qvel.copy()
-    quat = qpos[3:7] / np.linalg.norm(qpos[3:7])
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, quat)
-    rot = rot.reshape(3, 3)
-    foot_force = np.zeros((4, 3))
-    foot_normal = np.zeros(4)
-    wrench = np.zeros(6)
-    for i in range(data.ncon):
-        c = data.contact[i]
-        g0, g1 = int(c.geom[0]), int(c.geom[1])
-        if robot.floor_geom not in (g0, g1):
-            continue
-        other = g1 if g0 == robot.floor_geom else g0
-        hits = np.nonzero(robot.foot_geoms == other)[0]
-        if hits.size:
-            mujoco.mj_contactForce(model, data, i, wrench)
-            sign = 1.0 if g1 == other else -1.0
-            foot_force[hits[0]] += sign * (wrench[:3] @ c.frame.reshape(3, 3))
-            foot_normal[hits[0]] += wrench[0]
-    foot_vel = np.zeros((4, 3))
-    foot_ang_vel = np.zeros((4, 3))
-    res = np.zeros(6)
-    for k, site in enumerate(robot.foot_sites):
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, int(site), res, 0)
-        foot_ang_vel[k], foot_vel[k] = res[:3], res[3:]
-    return dict(
-        torso_height=qpos[2], torso_xy=qpos[0:2], torso_quat=quat, torso_rotmat=rot,
-        lin_vel=rot.T @ qvel[0:3], ang_vel=qvel[3:6], world_lin_vel=qvel[0:3],
-        joint_pos=qpos[robot.qpos_adr], joint_vel=qvel[robot.qvel_adr],
-        foot_force=foot_force, foot_contact=(foot_normal > CONTACT_FORCE_THRESHOLD).astype(np.float64),
-        foot_vel=foot_vel, foot_ang_vel=foot_ang_vel,
-        **dict(zip(("fall_contact", "knee_contact", "penetration"), floor_clearance(
-            robot, data.geom_xpos, data.geom_xmat.reshape(-1, 3, 3), data.site_xpos[robot.foot_sites], xp=np))),
-    )
+def measure_native(env: A1Env, data: mujoco.MjData) -> dict:
+    """One world's `Measurements` fields as numpy arrays, read off native MuJoCo data by
+    `robot.measure`, the code that reads them off `mjx.Data`."""
+    m = measure(env.robot, data, xp=np)
+    return {f.name: np.array(getattr(m, f.name)) for f in dataclasses.fields(m)}
 
 
 def physics_step(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData, target: np.ndarray,
@@ -151,7 +119,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
                                 previous=previous[w], **gains[w]) if alive[w] else np.zeros(12))
             torques.append(tau)
         previous = target
-        m = _stack([measure_native(env, models[w], datas[w]) for w in range(n)])
+        m = _stack([measure_native(env, datas[w]) for w in range(n)])
         finite = jnp.asarray([np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() for d in datas])
         out = jax.device_get(transition(
             info, m, jnp.asarray(target, jnp.float32), jnp.asarray(np.stack(prev_q), jnp.float32),

@@ -1,7 +1,12 @@
-"""The Unitree A1 model: MJCF loading, ids looked up by name, the PD law, and MJX measurements.
+"""The Unitree A1 model: MJCF loading, ids looked up by name, the PD law, and the measurements.
 
 Leg order everywhere is FR, FL, RR, RL; joints per leg are hip, thigh, calf (12 in all).
 Units: m, kg, s, rad, N, N*m.
+
+`measure` reads only fields that every MuJoCo implementation fills: native MuJoCo's `MjData`,
+MJX-JAX's and MJX-Warp's `mjx.Data` (qpos, qvel, cvel, subtree_com, geom_xpos, geom_xmat,
+site_xpos, sensordata). The floor-on-foot contact forces come from one contact sensor per foot
+that `load_mj_model` adds to the model.
 """
 
 from __future__ import annotations
@@ -15,7 +20,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
-from mujoco.mjx._src import support as mjx_support
 
 from a1_brax import backend, resources
 from a1_brax.config import ROBOTS, EnvConfig
@@ -25,6 +29,11 @@ JOINTS = tuple(f"{leg}_{part}_joint" for leg in LEGS for part in ("hip", "thigh"
 STANDING_POSE = np.array([0.0, 0.9, -1.8] * 4)  # rad, hip/thigh/calf per leg
 TORQUE_LIMIT = 33.5  # N*m
 CONTACT_FORCE_THRESHOLD = 1.0  # N, normal force above which a foot counts as touching
+# Each foot's contact sensor (`foot_contact_sensors`): per contact slot, the number of floor-foot
+# contacts found, then the contact force in the contact frame (normal, tangent, tangent) and the
+# frame's normal and first tangent in the world frame.
+FOOT_SENSOR_DATA = (("found", 1), ("force", 3), ("normal", 3), ("tangent", 3))
+FOOT_CONTACT_SLOTS = 1  # contact points of a foot sphere on the floor plane (MuJoCo's plane-sphere collider)
 SETTLE_SECONDS = 1.0  # s of native simulation that bring the standing robot to rest
 
 
@@ -40,6 +49,7 @@ class Robot:
     foot_geoms: np.ndarray  # (4,) foot sphere geom ids
     foot_bodies: np.ndarray  # (4,) calf body ids (the foot is part of the calf)
     foot_sites: np.ndarray  # (4,) site ids at the foot centres
+    foot_sensor_adr: np.ndarray  # (4, FOOT_CONTACT_SLOTS * 10) sensordata addresses of the foot contact sensors
     body_geoms: np.ndarray  # (n,) every robot geom but the feet, each of which collides with the floor
     fall_geoms: np.ndarray  # (n,) bool over body_geoms: on the trunk or a hip body (the robot's body)
     geom_leg: np.ndarray  # (n,) int over body_geoms: the leg (index into LEGS) of a geom, -1 on the trunk
@@ -112,12 +122,31 @@ def _floor_contacts_only(spec: mujoco.MjSpec) -> None:
             geom.contype, geom.conaffinity = 0, 1
 
 
+def foot_contact_sensors(spec: mujoco.MjSpec) -> None:
+    """One contact sensor per foot, `<leg>_foot_contact`: the floor (geom1) against the foot sphere
+    (geom2), so that its force is the floor's force on the foot and its normal points from the
+    floor into the foot; FOOT_CONTACT_SLOTS slots of FOOT_SENSOR_DATA, deepest contact first.
+
+    Each keeps a one-sample history (`nsample`; its `sensordata` is still the current value):
+    MJX-Warp passes bit masks of the sensor types without a history to its kernels as int32,
+    which overflow for the contact sensor's type (42) unless jax_enable_x64 is set."""
+    fields = mujoco.mjtConDataField
+    dataspec = sum(1 << int(getattr(fields, f"mjCONDATA_{name.upper()}")) for name, _ in FOOT_SENSOR_DATA)
+    mindist = 1  # the contact sensor's `reduce` attribute: slots sorted by penetration depth
+    for leg in LEGS:
+        spec.add_sensor(name=f"{leg}_foot_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="floor",
+                        reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=f"{leg}_foot",
+                        intprm=[dataspec, mindist, FOOT_CONTACT_SLOTS], nsample=1)
+
+
 def load_mj_model(env_cfg: EnvConfig) -> mujoco.MjModel:
     """The native MuJoCo model of `env_cfg.robot` with the config's physics options."""
     spec = mujoco.MjSpec.from_file(str(scene_path(env_cfg.robot)))
     if env_cfg.robot == "menagerie_a1":
         _adapt_menagerie(spec)
     _floor_contacts_only(spec)
+    foot_contact_sensors(spec)
     # MJX keeps, per contact dimension, the `max_contact_points` deepest robot-vs-floor contacts
     # for the solver (native MuJoCo ignores it and keeps all): docs/MODEL.md, "Contacts".
     spec.add_numeric(name="max_contact_points", data=[env_cfg.max_contact_points])
@@ -180,12 +209,16 @@ def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
     trunk = int(_ids(model, mujoco.mjtObj.mjOBJ_BODY, ["trunk"])[0])
     floor = int(_ids(model, mujoco.mjtObj.mjOBJ_GEOM, ["floor"])[0])
     feet = _ids(model, mujoco.mjtObj.mjOBJ_GEOM, [f"{leg}_foot" for leg in LEGS])
+    if np.any(model.geom_type[feet] != mujoco.mjtGeom.mjGEOM_SPHERE) or model.geom_type[floor] != mujoco.mjtGeom.mjGEOM_PLANE:
+        raise ValueError("the foot contact sensors expect sphere feet on a plane floor (FOOT_CONTACT_SLOTS)")
+    sensors = _ids(model, mujoco.mjtObj.mjOBJ_SENSOR, [f"{leg}_foot_contact" for leg in LEGS])
     ids = dict(
         trunk_body=trunk,
         floor_geom=floor,
         foot_geoms=feet,
         foot_bodies=_ids(model, mujoco.mjtObj.mjOBJ_BODY, [f"{leg}_calf" for leg in LEGS]),
         foot_sites=_ids(model, mujoco.mjtObj.mjOBJ_SITE, [f"{leg}_foot" for leg in LEGS]),
+        foot_sensor_adr=model.sensor_adr[sensors][:, None] + np.arange(model.sensor_dim[sensors[0]]),
         **_geom_ids(model, floor, feet, trunk),
         qpos_adr=model.jnt_qposadr[joints].copy(),
         qvel_adr=model.jnt_dofadr[joints].copy(),
@@ -210,10 +243,11 @@ def load_robot(env_cfg: EnvConfig) -> Robot:
     return _load_robot_cached(env_cfg)
 
 
-def quat_to_rotmat(quat: jax.Array) -> jax.Array:
-    """(3, 3) rotation matrix (body to world) of a (w, x, y, z) unit quaternion."""
+def quat_to_rotmat(quat: jax.Array, xp=jnp) -> jax.Array:
+    """(3, 3) rotation matrix (body to world) of a (w, x, y, z) unit quaternion; `xp` is
+    jax.numpy or numpy."""
     w, x, y, z = quat
-    return jnp.array([
+    return xp.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
@@ -257,26 +291,21 @@ class Measurements:
     penetration: jax.Array  # () m, the deepest point of any non-foot geom below the floor (>= 0)
 
 
-def foot_contact_forces(robot: Robot, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
-    """Per foot: (4, 3) world-frame floor-on-foot force (N) and (4,) normal force (N).
+def foot_contact_forces(robot: Robot, data, xp=jnp) -> tuple[jax.Array, jax.Array]:
+    """Per foot: (4, 3) world-frame floor-on-foot force (N) and (4,) normal force (N), from the
+    foot contact sensors in `data.sensordata` (`mjx.Data` of either implementation, or native
+    `MjData` with `xp` = numpy), summed over the sensors' slots; a slot without a contact is 0."""
+    sensed = xp.asarray(data.sensordata)[robot.foot_sensor_adr].reshape(4, FOOT_CONTACT_SLOTS, -1)
+    found, force, normal, tangent = (sensed[..., a:a + n] for a, n in _FOOT_SENSOR_SLICES)
+    active = (xp.arange(FOOT_CONTACT_SLOTS)[:, None] < found).astype(sensed.dtype)  # (4, slots, 1)
+    force = active * force
+    frame = xp.stack([normal, tangent, xp.cross(normal, tangent)], axis=-2)  # (4, slots, 3, 3): rows
+    world = xp.einsum("fsi,fsij->fj", force, frame)
+    return world, xp.sum(force[..., 0], axis=-1)
 
-    Sums every contact slot whose geom pair is (floor, foot), so no slot index is hard-coded.
-    """
-    contact = data._impl.contact
-    forces = []
-    for i in range(contact.dist.shape[0]):
-        local = mjx_support.contact_force(robot.mjx_model, data, i)  # (6,) in the contact frame
-        forces.append(local[:3])
-    local = jnp.stack(forces)  # (ncon, 3): normal, tangent1, tangent2
-    world = jnp.einsum("ci,cij->cj", local, contact.frame.reshape(-1, 3, 3))
-    # The contact normal points from geom[0] to geom[1]; flip it where the foot is geom[0].
-    geom = contact.geom
-    pair = (geom[:, 0:1] == robot.floor_geom) & (geom[:, 1:2] == robot.foot_geoms[None])
-    pair_rev = (geom[:, 1:2] == robot.floor_geom) & (geom[:, 0:1] == robot.foot_geoms[None])
-    sign = pair.astype(jnp.float32) - pair_rev.astype(jnp.float32)  # (ncon, 4)
-    foot_world = jnp.einsum("cf,cj->fj", sign, world)
-    foot_normal = jnp.einsum("cf,c->f", jnp.abs(sign), local[:, 0])
-    return foot_world, foot_normal
+
+_FOOT_SENSOR_SLICES = tuple(zip(np.cumsum([0] + [n for _, n in FOOT_SENSOR_DATA])[:-1].tolist(),
+                                [n for _, n in FOOT_SENSOR_DATA]))
 
 
 FOOT_ZONE = 0.03  # m: a thigh or calf geom touching the floor this close to its foot's centre is the foot's contact
@@ -333,24 +362,26 @@ def floor_clearance(robot: Robot, geom_xpos, geom_xmat, foot_pos, xp=jnp):
     return fall.astype(xp.float32), knee.astype(xp.float32), xp.maximum(-xp.min(low[:, 2]), 0.0)
 
 
-def body_point_velocity(data: mjx.Data, model: mjx.Model, body: np.ndarray, point: jax.Array):
-    """World-frame linear (n, 3) and angular (n, 3) velocity of world points fixed to bodies."""
+def body_point_velocity(data, model, body: np.ndarray, point: jax.Array, xp=jnp):
+    """World-frame linear (n, 3) and angular (n, 3) velocity of world points fixed to bodies
+    (`data`, `model`: MJX's, or native MuJoCo's with `xp` = numpy)."""
     cvel = data.cvel[body]  # (n, 6): angular, linear at the subtree COM of the body's root
     origin = data.subtree_com[np.asarray(model.body_rootid)[body]]
     ang = cvel[:, :3]
-    lin = cvel[:, 3:] + jnp.cross(ang, point - origin)
+    lin = cvel[:, 3:] + xp.cross(ang, point - origin)
     return lin, ang
 
 
-def measure(robot: Robot, data: mjx.Data) -> Measurements:
-    """Reads one world's state. qpos/qvel are the current state; contact quantities and body
+def measure(robot: Robot, data, xp=jnp) -> Measurements:
+    """Reads one world's state off `mjx.Data` (either implementation), or off native MuJoCo's
+    `MjData` with `xp` = numpy. qpos/qvel are the current state; contact quantities and body
     velocities come from the last physics substep's forward pass (one sim_dt behind)."""
-    qpos, qvel = data.qpos, data.qvel
-    quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
-    rot = quat_to_rotmat(quat)
-    foot_force, foot_normal = foot_contact_forces(robot, data)
+    qpos, qvel = xp.asarray(data.qpos), xp.asarray(data.qvel)
+    quat = qpos[3:7] / xp.linalg.norm(qpos[3:7])
+    rot = quat_to_rotmat(quat, xp)
+    foot_force, foot_normal = foot_contact_forces(robot, data, xp)
     foot_vel, foot_ang_vel = body_point_velocity(
-        data, robot.mjx_model, robot.foot_bodies, data.site_xpos[robot.foot_sites]
+        data, robot.mj_model, robot.foot_bodies, data.site_xpos[robot.foot_sites], xp
     )
     return Measurements(
         torso_height=qpos[2],
@@ -363,10 +394,10 @@ def measure(robot: Robot, data: mjx.Data) -> Measurements:
         joint_pos=qpos[robot.qpos_adr],
         joint_vel=qvel[robot.qvel_adr],
         foot_force=foot_force,
-        foot_contact=(foot_normal > CONTACT_FORCE_THRESHOLD).astype(jnp.float32),
+        foot_contact=(foot_normal > CONTACT_FORCE_THRESHOLD).astype(xp.float32),
         foot_vel=foot_vel,
         foot_ang_vel=foot_ang_vel,
         **dict(zip(("fall_contact", "knee_contact", "penetration"),
                    floor_clearance(robot, data.geom_xpos, data.geom_xmat.reshape(-1, 3, 3),
-                                   data.site_xpos[robot.foot_sites]))),
+                                   data.site_xpos[robot.foot_sites], xp))),
     )

@@ -83,9 +83,11 @@ def test_capacities_of_the_a1_are_what_native_mujoco_fills(cone, foot_condim, fr
     m.geom_condim[feet] = foot_condim
     m.dof_frictionloss[6:] = frictionloss
     d = _sunk_a1(m)
-    assert backend.contact_capacity(m) == d.ncon == 8  # 4 corners of the trunk box, 4 feet
+    # Every robot geom collides with the floor: the trunk box (4 corners), and on each leg the hip
+    # cylinder (4 rim points), the thigh and calf boxes (4 corners each) and the foot sphere (1).
+    assert backend.contact_capacity(m) == d.ncon == 4 + 4 * (4 + 4 + 4 + 1) == 56
     rows = lambda dim: dim if cone == "elliptic" else 2 * (dim - 1)
-    expected = 4 * rows(3) + 4 * rows(foot_condim) + 12 + 12 * (frictionloss > 0)
+    expected = 52 * rows(3) + 4 * rows(foot_condim) + 12 + 12 * (frictionloss > 0)
     assert backend.constraint_capacity(m) == d.nefc == expected
 
 
@@ -121,7 +123,7 @@ def _substeps(robot, model, data0, n: int):
     target = jnp.asarray(robot.standing_pose) + 0.2
 
     def world(com, friction, push):
-        m = randomization.randomized_model(model, robot.trunk_body, com, friction)
+        m = randomization.randomized_model(model, robot, {"com_offset": com, "friction": friction})
 
         def body(d, i):
             tau = robot.pd_torque(target, d.qpos, d.qvel)
@@ -156,15 +158,24 @@ def test_warp_substeps_match_jax_per_world():
 
 
 @needs_warp
-@pytest.mark.xfail(raises=AttributeError, strict=True,
-                   reason="robot.measure reads MJX-JAX's contact internals, which MJX-Warp's data "
-                          "does not have; once the measurements read public fields, drop this mark")
-def test_warp_env_step_matches_jax(forward_env):
-    env = make_env(with_overrides(forward_env.cfg, {"env.impl": "warp"}))
-    key = jax.random.PRNGKey(3)
-    action = 0.3 * jax.random.normal(jax.random.PRNGKey(4), (env.action_size,))
-    warp_state = jax.jit(env.step)(jax.jit(env.reset)(key), action)
-    jax_state = forward_env.step(forward_env.reset(key), action)
-    np.testing.assert_allclose(warp_state.obs, jax_state.obs, atol=1e-3)
-    np.testing.assert_allclose(warp_state.reward, jax_state.reward, rtol=1e-3, atol=1e-4)
-    np.testing.assert_allclose(warp_state.pipeline_state.qpos, jax_state.pipeline_state.qpos, atol=1e-5)
+def test_warp_env_steps_match_jax(forward_env):
+    """Five control steps of the env with MJX-Warp against MJX-JAX from the same resets and
+    actions, three worlds: the physics, the measurements read off the foot contact sensors (the
+    foot forces and the contact bits in the observation) and the rewards agree."""
+    worlds, steps = 3, 5
+    env = make_env(with_overrides(forward_env.cfg, {"env.impl": "warp", "env.num_worlds": worlds}))
+    assert env.robot.mjx_model.impl == mjx.Impl.WARP
+    keys = jax.random.split(jax.random.PRNGKey(3), worlds)
+    actions = 0.3 * jax.random.normal(jax.random.PRNGKey(4), (steps, worlds, env.action_size))
+
+    def rollout(env):
+        def body(state, action):
+            state = jax.vmap(env.step)(state, action)
+            return state, (state.obs, state.reward, state.pipeline_state.qpos, state.info["prev_foot_force"])
+        return jax.jit(lambda k, a: jax.lax.scan(body, jax.vmap(env.reset)(k), a)[1])(keys, actions)
+
+    warp, ref = rollout(env), rollout(forward_env.env)
+    for name, got, want, atol in zip(("obs", "reward", "qpos", "foot force"), warp, ref, (0.05, 1e-3, 1e-3, 1.0)):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=atol, err_msg=name)
+    force = np.asarray(ref[3])
+    assert force[..., 2].max() > 20.0  # the feet bear weight: the forces compared are not all zero

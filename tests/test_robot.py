@@ -12,7 +12,7 @@ from mujoco import mjx
 
 from a1_brax import robot as R
 from a1_brax.config import load_config
-from conftest import native_foot_forces
+from conftest import native_data, native_foot_forces
 
 LEGS = ("FR", "FL", "RR", "RL")
 G = 9.81
@@ -122,6 +122,82 @@ def test_foot_contact_forces_match_native(robot, settled):
     assert np.asarray(got_world)[:, 2].sum() == pytest.approx(weight, rel=0.02)
     assert np.all(np.asarray(got_world)[:, 2] > 0.1 * weight / 4)
     np.testing.assert_allclose(np.asarray(got_world).sum(0)[:2], 0.0, atol=0.02 * weight)
+
+
+def _touching_states(robot, n: int, seed: int):
+    """`n` native states after mj_forward with some feet (and often other geoms) pressed into the
+    floor: the settled pose lowered by up to 2 cm, tilted, legs bent at random, moving, random
+    torques."""
+    rng = np.random.default_rng(seed)
+    m = robot.mj_model
+    out = []
+    for _ in range(n):
+        d = mujoco.MjData(m)
+        q = robot.settled_qpos.copy()
+        q[:2] += rng.normal(0, 0.1, 2)
+        q[2] -= rng.uniform(0.0, 0.02)
+        quat = q[3:7] + rng.normal(0, 0.1, 4)
+        q[3:7] = quat / np.linalg.norm(quat)
+        q[robot.qpos_adr] += rng.uniform(-0.3, 0.3, 12)
+        d.qpos[:] = q
+        d.qvel[:] = rng.normal(0, 0.5, m.nv)
+        d.ctrl[:] = rng.uniform(-20, 20, 12)
+        mujoco.mj_forward(m, d)
+        out.append(d)
+    return out
+
+
+@pytest.mark.parametrize("name", ["a1", "menagerie_a1"])
+def test_foot_contact_sensors_are_the_mj_contactForce_sums(name):
+    """The sensor readings give what mj_contactForce gives over every floor-foot contact: on native
+    MuJoCo data (robot.measure's native path), and on MJX data (after its own forward pass, read
+    back with get_data), where some feet touch and some do not."""
+    robot = R.load_robot(load_config("forward", {"env.robot": name}).env)
+    m = robot.mj_model
+    names = [m.sensor(i).name for i in range(m.nsensor)]
+    assert names == [f"{leg}_foot_contact" for leg in LEGS]
+    assert all(m.sensor(i).objid[0] == robot.floor_geom and m.sensor(i).refid[0] == robot.foot_geoms[i]
+               for i in range(4))
+    forward = jax.jit(mjx.forward)
+    touched = []
+    for d in _touching_states(robot, 4, seed=1):
+        got_world, got_normal = R.foot_contact_forces(robot, d, np)
+        want_world, want_normal = native_foot_forces(robot, d)
+        np.testing.assert_allclose(got_world, want_world, atol=1e-6)
+        np.testing.assert_allclose(got_normal, want_normal, atol=1e-6)
+        data = forward(robot.mjx_model, mjx.make_data(robot.mjx_model, impl="jax").replace(
+            qpos=jnp.asarray(d.qpos, jnp.float32), qvel=jnp.asarray(d.qvel, jnp.float32),
+            ctrl=jnp.asarray(d.ctrl, jnp.float32)))
+        got_world, got_normal = (np.asarray(x) for x in R.foot_contact_forces(robot, data))
+        want_world, want_normal = native_foot_forces(robot, native_data(robot, data))
+        np.testing.assert_allclose(got_world, want_world, atol=1e-3, rtol=1e-5)
+        np.testing.assert_allclose(got_normal, want_normal, atol=1e-3, rtol=1e-5)
+        touched.append(want_normal > 0)
+    touched = np.array(touched)
+    assert touched.any() and not touched.all()  # feet on and off the floor
+
+
+@pytest.mark.parametrize("name", ["a1", "menagerie_a1"])
+def test_native_measure_is_mujocos_functions(name):
+    """robot.measure on native data (numpy) against MuJoCo's own functions: mj_contactForce for
+    the feet, mj_objectVelocity for the torso and feet, mju_quat2Mat for the orientation."""
+    robot = R.load_robot(load_config("forward", {"env.robot": name}).env)
+    m = robot.mj_model
+    res, rot = np.zeros(6), np.zeros(9)
+    for d in _touching_states(robot, 2, seed=2):
+        meas = R.measure(robot, d, xp=np)
+        force, normal = native_foot_forces(robot, d)
+        np.testing.assert_allclose(meas.foot_force, force, atol=1e-6)
+        np.testing.assert_array_equal(meas.foot_contact, (normal > R.CONTACT_FORCE_THRESHOLD).astype(np.float32))
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, robot.trunk_body, res, 1)
+        np.testing.assert_allclose(meas.lin_vel, res[3:], atol=1e-9)
+        np.testing.assert_allclose(meas.ang_vel, res[:3], atol=1e-9)
+        mujoco.mju_quat2Mat(rot, d.qpos[3:7] / np.linalg.norm(d.qpos[3:7]))
+        np.testing.assert_allclose(meas.torso_rotmat, rot.reshape(3, 3), atol=1e-12)
+        for k, site in enumerate(robot.foot_sites):
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, int(site), res, 0)
+            np.testing.assert_allclose(meas.foot_vel[k], res[3:], atol=1e-9)
+            np.testing.assert_allclose(meas.foot_ang_vel[k], res[:3], atol=1e-9)
 
 
 def test_measure_on_settled(robot, settled):
