@@ -150,9 +150,11 @@ def git_state() -> dict:
 
 
 def config_for(args, num_worlds: int):
+    """The config of `args.task` (over `args.profile` where the namespace has one) with
+    `args.overrides`, `num_worlds` worlds and `args.rollout_steps`-step rollouts."""
     overrides = {**args.overrides, "env.num_worlds": num_worlds,
                  "train.rollout_steps": args.rollout_steps}
-    return load_config(args.task, overrides)
+    return load_config(args.task, overrides, getattr(args, "profile", None))
 
 
 def guarded(fn, *a, **kw) -> dict:

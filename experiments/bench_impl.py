@@ -1,27 +1,32 @@
-"""MJX-JAX against MJX-Warp (`env.impl`) in one process: raw env and trainer steps/s, compile times.
+"""MJX-JAX against MJX-Warp (`env.impl`) in one process: the raw env, compile times, our trainer.
 
-    python experiments/bench_impl.py --out experiments/results/<dir>     # jax and warp, 100-16384 worlds
-    python experiments/bench_impl.py --impls jax warp --worlds 4 --steps 8 --updates 1 \
-        --rollout-steps 4 --paper-updates 0 --set ppo.hidden_sizes=[16,16] --out /tmp/bench-impl
+    python experiments/bench_impl.py --out experiments/results/bench/impl          # on a GPU
+    python experiments/bench_impl.py --impls jax --plan raw:4 paper fast --steps 4 --updates 1 \
+        --paper-worlds 4 --fast-worlds 8 --rollout-steps 4 --set ppo.hidden_sizes=[16,16] \
+        --out /tmp/bench-impl                                                       # a CPU smoke run
 
-For every world count (in the order given) and, at each, every implementation in turn (so the
-two are measured side by side on the same warm device), two sections, each guarded (an error
-is recorded and the others still run):
+The plan (`--plan`, default `raw:100 paper raw:4096 fast raw:16384 raw:1024`, the measurements
+that matter most first) runs in order, each item for every implementation of `--impls` in turn,
+so that the two are measured side by side on the same warm device:
 
-1. `raw`: control steps/s of `jax.vmap(env.step)` inside one `lax.scan` of `--steps` steps
-   (`bench.measure_raw`: random actions at the policy's initial std, randomisation and pushes
-   on, auto-reset included; compile + first call timed apart from the timed second call).
-2. `ours`: env steps/s of `Trainer.run` over `--updates` updates, AOT compiled, rollouts of
-   `--rollout-steps` steps (`bench.measure_ours`; `--split` adds its rollout/learn split).
+- `raw:N`: `bench.measure_raw` at N worlds: control steps/s of `jax.vmap(env.step)` inside one
+  `lax.scan` of `--steps` steps (Gaussian actions at the policy's initial std; randomisation,
+  pushes and auto-reset on); its compile and first call are timed apart from the timed call.
+- `paper`: our trainer (`bench.measure_ours`, `Trainer.run` AOT compiled, `--updates` updates
+  timed after a first call) on the task's config as it stands, the paper's: 100 worlds
+  (`--paper-worlds`), the config's 128-step rollouts; the seconds per update and the projected
+  wall time of the config's `train.num_updates` (5000) updates: the time to the first update
+  (make_train, init, compile, first call) plus the other updates at the timed rate (no
+  checkpoints, logging or evaluation counted).
+- `fast`: the same on the `fast` profile: 4096 worlds (`--fast-worlds`), its 32-step rollouts,
+  4 epochs of 8 minibatches, 400 updates projected.
 
-Then, with `--paper-updates N` (default 5; 0 skips it), for every implementation: `paper`, the
-paper's configuration (100 worlds, the config's 128-step rollouts) timed over N updates by
-`bench.measure_ours`, with the seconds per update and the projected wall time of
-`train.num_updates` (5000) updates: time to the first update + (num_updates - N) s per update.
-
-Writes `<out>/bench-<card>-<date>[-k].json` and `.md` after every section, so a run cut short
-keeps what it measured. `--max-seconds` (default 540, for a 10-minute command) skips what is
-left once exceeded; a section that has started is not interrupted.
+`--rollout-steps` replaces the rollout length of `paper` and `fast` (for small smoke runs).
+The first MJX-Warp item also compiles Warp's kernels, which Warp then keeps in its kernel cache
+(later items and runs load them). Writes `<out>/bench-impl-<card>-<date>[-k].json` and `.md`
+after every measurement, so a run cut short keeps what it measured. `--max-seconds` (default
+400) skips what is left of the plan once exceeded; a measurement that has started is not
+interrupted.
 """
 
 from __future__ import annotations
@@ -43,12 +48,22 @@ for path in (ROOT, ROOT / "experiments"):
         sys.path.insert(0, str(path))
 
 import bench  # noqa: E402  (experiments/bench.py: the timed sections and the helpers)
-from a1_brax import load_config  # noqa: E402
-from a1_brax.config import ALLOWED  # noqa: E402
+from a1_brax import backend, load_config  # noqa: E402
+from a1_brax.robot import load_mj_model  # noqa: E402
 from a1_brax.train import parse_overrides  # noqa: E402
 
-IMPLS = ALLOWED["env.impl"]
-PAPER_WORLDS = 100
+DEFAULT_PLAN = ("raw:100", "paper", "raw:4096", "fast", "raw:16384", "raw:1024")
+TRAINER_ITEMS = {"paper": None, "fast": "fast"}  # plan item: its profile
+
+
+def parse_item(item: str) -> tuple[str, int | None]:
+    """("raw", N) for "raw:N", (item, None) for a trainer item; ValueError otherwise."""
+    if item in TRAINER_ITEMS:
+        return item, None
+    kind, _, worlds = item.partition(":")
+    if kind == "raw" and worlds.isdigit() and int(worlds) > 0:
+        return "raw", int(worlds)
+    raise ValueError(f"plan item {item!r}: expected raw:<worlds>, {' or '.join(TRAINER_ITEMS)}")
 
 
 def versions() -> dict:
@@ -60,24 +75,35 @@ def versions() -> dict:
     return out
 
 
-def section_args(args, impl: str, rollout_steps: int | None = None) -> argparse.Namespace:
-    """The namespace that bench.measure_raw / measure_ours read, with `env.impl = impl`."""
-    return argparse.Namespace(
-        task=args.task, overrides={**args.overrides, "env.impl": impl}, steps=args.steps,
-        updates=args.updates, rollout_steps=rollout_steps or args.rollout_steps,
-        action_std=None, no_split=not args.split, repeats=1)
+def capacities(args) -> dict:
+    """The contact and constraint-row bounds of one world (backend.py) that size MJX-Warp's
+    buffers: `naconmax` = worlds x contacts, `njmax` = rows."""
+    m = load_mj_model(load_config(args.task, args.overrides).env)
+    return {"contacts_per_world": backend.contact_capacity(m), "njmax": backend.constraint_capacity(m)}
 
 
-def measure_paper(args, impl: str) -> dict:
-    """bench.measure_ours at the paper's 100 worlds and the config's rollout length, with the
-    projected wall time of the config's `train.num_updates` updates."""
+def raw_args(args, impl: str) -> argparse.Namespace:
+    """The namespace bench.measure_raw reads: the task's config with `env.impl = impl`."""
     cfg = load_config(args.task, args.overrides)
-    sargs = section_args(args, impl, cfg.train.rollout_steps)
-    sargs.updates, sargs.no_split = args.paper_updates, True
-    out = bench.measure_ours(sargs, PAPER_WORLDS)
+    return argparse.Namespace(task=args.task, overrides={**args.overrides, "env.impl": impl},
+                              profile=None, steps=args.steps, action_std=None,
+                              rollout_steps=cfg.train.rollout_steps)
+
+
+def measure_trainer(args, impl: str, item: str) -> dict:
+    """bench.measure_ours on the plan item's config (`paper`: the task's; `fast`: the profile),
+    with the projected wall time of its `train.num_updates` updates."""
+    profile = TRAINER_ITEMS[item]
+    overrides = {**args.overrides, "env.impl": impl}
+    cfg = load_config(args.task, overrides, profile)
+    worlds = (args.paper_worlds if item == "paper" else args.fast_worlds) or cfg.env.num_worlds
+    sargs = argparse.Namespace(task=args.task, overrides=overrides, profile=profile,
+                               updates=args.updates, rollout_steps=args.rollout_steps or cfg.train.rollout_steps,
+                               no_split=True, repeats=1)
+    out = bench.measure_ours(sargs, worlds)
     total = cfg.train.num_updates
-    wall = out["time_to_first_update_s"] + (total - args.paper_updates) * out["s_per_update"]
-    out.update(worlds=PAPER_WORLDS, num_updates=total, projected_wall_s=round(wall, 1),
+    wall = out["time_to_first_update_s"] + (total - args.updates) * out["s_per_update"]
+    out.update(worlds=worlds, profile=profile, num_updates=total, projected_wall_s=round(wall, 1),
                projected_wall_min=round(wall / 60, 2))
     return out
 
@@ -89,60 +115,12 @@ def _cell(sec: dict | None, key: str, spec: str = "{:,.0f}") -> str:
 
 
 def _ratio(a: dict | None, b: dict | None, key: str = "steps_per_s") -> str:
-    if not (a and b and a.get("ok") and b.get("ok") and b.get(key)):
+    if not (a and b and a.get("ok") and b.get("ok") and a.get(key) and b.get(key)):
         return "-"
     return f"{a[key] / b[key]:.2f}"
 
 
-def markdown(result: dict) -> str:
-    v = result["versions"]
-    lines = [
-        f"# MJX-JAX and MJX-Warp: {result['card']} ({result['date']})", "",
-        f"task `{result['task']}`, {result['steps']} raw steps, {result['updates']} updates of "
-        f"{result['rollout_steps']}-step rollouts, overrides `{result['overrides']}`; jax {v['jax']}, "
-        f"mujoco {v['mujoco']}, mujoco-mjx {v['mujoco-mjx']}, warp-lang {v['warp-lang']}; "
-        f"total {result.get('total_wall_s', '?')} s.", "",
-        "| worlds | impl | raw steps/s | raw vs jax | raw compile s | ours steps/s | ours vs jax | "
-        "ours/raw | ours compile s | time to first update s |",
-        "|---:|:--|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    notes = []
-    by_key = {(r["worlds"], r["impl"]): r for r in result["rows"]}
-    for row in result["rows"]:
-        raw, ours = row.get("raw"), row.get("ours")
-        base = by_key.get((row["worlds"], "jax"), {})
-        lines.append("| " + " | ".join([
-            str(row["worlds"]), row["impl"], _cell(raw, "steps_per_s"), _ratio(raw, base.get("raw")),
-            _cell(raw, "compile_plus_first_run_s", "{:.1f}"), _cell(ours, "steps_per_s"),
-            _ratio(ours, base.get("ours")), _ratio(ours, raw),
-            _cell(ours, "compile_s", "{:.1f}"), _cell(ours, "time_to_first_update_s", "{:.1f}"),
-        ]) + " |")
-        for name in ("raw", "ours"):
-            notes += _note(f"{row['worlds']} worlds, {row['impl']}, {name}", row.get(name))
-    if result["paper"]:
-        lines += ["", f"The paper's configuration ({PAPER_WORLDS} worlds, "
-                      f"{result['paper'][0].get('rollout_steps', '?')}-step rollouts), "
-                      f"{result['paper_updates']} timed updates:", "",
-                  "| impl | s per update | steps/s | compile s | time to first update s | "
-                  "projected wall, min |", "|:--|---:|---:|---:|---:|---:|"]
-        for p in result["paper"]:
-            lines.append("| " + " | ".join([
-                p["impl"], _cell(p, "s_per_update", "{:.4f}"), _cell(p, "steps_per_s"),
-                _cell(p, "compile_s", "{:.1f}"), _cell(p, "time_to_first_update_s", "{:.1f}"),
-                _cell(p, "projected_wall_min", "{:.1f}")]) + " |")
-            notes += _note(f"paper, {p['impl']}", p)
-    lines += ["", "raw: vmap(env.step) in lax.scan (bench.measure_raw); ours: Trainer.run, env "
-              "steps/s after its AOT compile (bench.measure_ours); vs jax: this row over the "
-              "MJX-JAX row of the same world count; projected wall: time to the first update + "
-              "the remaining updates at the timed rate."]
-    if notes:
-        lines += ["", "Notes:"] + notes
-    return "\n".join(lines) + "\n"
-
-
-def _note(what: str, sec: dict | None) -> list[str]:
-    if not sec:
-        return []
+def _note(what: str, sec: dict) -> list[str]:
     if sec.get("skipped"):
         return [f"- {what}: skipped ({sec['skipped']})"]
     if not sec.get("ok"):
@@ -150,41 +128,94 @@ def _note(what: str, sec: dict | None) -> list[str]:
     return []
 
 
+def markdown(result: dict) -> str:
+    v = result["versions"]
+    rows = result["rows"]
+    lines = [
+        f"# MJX-JAX and MJX-Warp: {result['card']} ({result['date']})", "",
+        f"task `{result['task']}`, overrides `{result['overrides']}`; jax {v['jax']}, mujoco "
+        f"{v['mujoco']}, mujoco-mjx {v['mujoco-mjx']}, warp-lang {v['warp-lang']}; MJX-Warp buffers "
+        f"{result['capacities']['contacts_per_world']} contacts a world, njmax "
+        f"{result['capacities']['njmax']}; total {result.get('total_wall_s', '?')} s.", "",
+        f"Raw env ({result['steps']} control steps a timed call):", "",
+        "| worlds | impl | steps/s | vs jax | ms per control step | compile + first call s |",
+        "|---:|:--|---:|---:|---:|---:|",
+    ]
+    by_key = {(r["item"], r["impl"]): r for r in rows}
+    notes = []
+    for r in rows:
+        if r["kind"] != "raw":
+            continue
+        base = by_key.get((r["item"], "jax"))
+        lines.append("| " + " | ".join([
+            str(r["worlds"]), r["impl"], _cell(r, "steps_per_s"), _ratio(r, base),
+            _cell(r, "ms_per_control_step", "{:.3f}"), _cell(r, "compile_plus_first_run_s", "{:.1f}")]) + " |")
+        notes += _note(f"raw, {r['worlds']} worlds, {r['impl']}", r)
+    lines += ["", f"Our trainer ({result['updates']} timed updates after the first call):", "",
+              "| config | worlds x steps | impl | s per update | steps/s | vs jax | of raw | compile s "
+              "| time to first update s | projected wall, min (updates) |",
+              "|:--|---:|:--|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        if r["kind"] == "raw":
+            continue
+        base = by_key.get((r["item"], "jax"))
+        raw = by_key.get((f"raw:{r.get('worlds')}", r["impl"]))
+        shape = f"{r['worlds']} x {r['rollout_steps']}" if r.get("ok") else "-"
+        lines.append("| " + " | ".join([
+            r["item"], shape, r["impl"], _cell(r, "s_per_update", "{:.4f}"), _cell(r, "steps_per_s"),
+            _ratio(r, base), _ratio(r, raw), _cell(r, "compile_s", "{:.1f}"),
+            _cell(r, "time_to_first_update_s", "{:.1f}"),
+            _cell(r, "projected_wall_min", "{:.1f}") + (f" ({r['num_updates']})" if r.get("ok") else "")]) + " |")
+        notes += _note(f"{r['item']}, {r['impl']}", r)
+    lines += ["", "vs jax: this row over the MJX-JAX row of the same item; of raw: the trainer's "
+              "steps/s over the raw env's at the same world count (where measured); projected "
+              "wall: time to the first update + the remaining updates at the timed rate."]
+    if notes:
+        lines += ["", "Notes:"] + notes
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--impls", nargs="+", choices=IMPLS, default=list(IMPLS))
-    p.add_argument("--worlds", type=int, nargs="+", default=[100, 1024, 4096, 16384])
-    p.add_argument("--steps", type=int, default=100, help="raw env: control steps per timed call")
-    p.add_argument("--updates", type=int, default=3, help="ours: updates per timed call")
-    p.add_argument("--rollout-steps", type=int, default=32, help="ours: train.rollout_steps")
-    p.add_argument("--split", action="store_true", help="ours: also time _rollout and _learn alone")
-    p.add_argument("--paper-updates", type=int, default=5,
-                   help="timed updates of the paper configuration (100 worlds, the config's rollouts); 0 skips it")
+    p.add_argument("--impls", nargs="+", choices=backend.IMPLS, default=list(backend.IMPLS))
+    p.add_argument("--plan", nargs="+", default=list(DEFAULT_PLAN),
+                   help="items in order: raw:<worlds>, paper, fast (default: %(default)s)")
+    p.add_argument("--steps", type=int, default=100, help="raw: control steps per timed call")
+    p.add_argument("--updates", type=int, default=5, help="paper, fast: updates per timed call")
+    p.add_argument("--paper-worlds", type=int, default=None, help="paper: worlds (default: the config's, 100)")
+    p.add_argument("--fast-worlds", type=int, default=None, help="fast: worlds (default: the profile's, 4096)")
+    p.add_argument("--rollout-steps", type=int, default=None,
+                   help="paper, fast: rollout steps (default: the config's, 128 and 32)")
     p.add_argument("--task", default="forward")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="config override applied through load_config, e.g. ppo.hidden_sizes=[16,16]")
-    p.add_argument("--max-seconds", type=float, default=540.0,
-                   help="skip the remaining sections after this many seconds (0: no limit)")
-    p.add_argument("--out", type=Path, default=ROOT / "experiments" / "results")
+                   help="config override for every item, e.g. ppo.hidden_sizes=[16,16]")
+    p.add_argument("--max-seconds", type=float, default=400.0,
+                   help="skip the rest of the plan after this many seconds (0: no limit)")
+    p.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "bench")
     args = p.parse_args(argv)
     args.overrides = parse_overrides(args.overrides)
     if "env.impl" in args.overrides:
         p.error("--set env.impl: choose the implementations with --impls")
-    for impl in args.impls:
-        load_config(args.task, {**args.overrides, "env.impl": impl})  # fail fast on a bad --set
+    try:
+        plan = [(item, *parse_item(item)) for item in args.plan]
+    except ValueError as err:
+        p.error(str(err))
+    for impl in args.impls:  # fail fast on a bad --set, a missing warp-lang
+        load_config(args.task, {**args.overrides, "env.impl": impl})
+        if impl == "warp" and not backend.warp_installed():
+            p.error('--impls warp: warp-lang does not import (pip install -e ".[warp]")')
 
     card = bench.card_name()
     date = datetime.date.today().isoformat()
     args.out.mkdir(parents=True, exist_ok=True)
-    json_path, md_path = bench.output_paths(args.out, card, date)
+    json_path, md_path = bench.output_paths(args.out, f"impl-{card}", date)
     result = {
         "card": card, "platform": jax.devices()[0].platform, "date": date,
         "started": datetime.datetime.now().isoformat(timespec="seconds"),
         "argv": sys.argv[1:] if argv is None else argv, "task": args.task, "impls": args.impls,
-        "worlds": args.worlds, "steps": args.steps, "updates": args.updates,
-        "rollout_steps": args.rollout_steps, "paper_updates": args.paper_updates,
-        "overrides": args.overrides, "max_seconds": args.max_seconds,
-        "versions": versions(), "git": bench.git_state(), "rows": [], "paper": [],
+        "plan": args.plan, "steps": args.steps, "updates": args.updates,
+        "overrides": args.overrides, "max_seconds": args.max_seconds, "capacities": capacities(args),
+        "versions": versions(), "git": bench.git_state(), "rows": [],
     }
     t_start = time.perf_counter()
 
@@ -193,32 +224,26 @@ def main(argv: list[str] | None = None) -> int:
         json_path.write_text(json.dumps(result, indent=2) + "\n")
         md_path.write_text(markdown(result))
 
-    def run_section(label: str, fn, *a) -> dict:
-        elapsed = time.perf_counter() - t_start
-        if args.max_seconds and elapsed > args.max_seconds:
-            print(f"[{label}] skipped (max seconds)", flush=True)
-            return {"skipped": f"--max-seconds {args.max_seconds:g} exceeded ({elapsed:.0f} s)"}
-        print(f"[{label}] ...", flush=True)
-        sec = bench.guarded(fn, *a)
-        if sec.get("ok"):
-            print(f"  {sec.get('steps_per_s', '-')} steps/s ({sec['section_wall_s']} s)", flush=True)
-        return sec
-
-    print(f"bench_impl on {card}, impls {args.impls}, worlds {args.worlds} -> {json_path}", flush=True)
-    for num_worlds in args.worlds:
+    print(f"bench_impl on {card}, impls {args.impls}, plan {args.plan} -> {json_path}", flush=True)
+    for item, kind, worlds in plan:
         for impl in args.impls:
-            row = {"worlds": num_worlds, "impl": impl}
+            label = f"{item}, {impl}"
+            elapsed = time.perf_counter() - t_start
+            if args.max_seconds and elapsed > args.max_seconds:
+                print(f"[{label}] skipped (max seconds)", flush=True)
+                sec = {"ok": False, "skipped": f"--max-seconds {args.max_seconds:g} exceeded ({elapsed:.0f} s)"}
+            else:
+                print(f"[{label}] ...", flush=True)
+                if kind == "raw":
+                    sec = bench.guarded(bench.measure_raw, raw_args(args, impl), worlds)
+                else:
+                    sec = bench.guarded(measure_trainer, args, impl, item)
+                if sec.get("ok"):
+                    print(f"  {sec.get('steps_per_s', '-')} steps/s ({sec['section_wall_s']} s)", flush=True)
+            row = {"item": item, "kind": kind, "impl": impl, **sec}
+            if kind == "raw":
+                row["worlds"] = worlds
             result["rows"].append(row)
-            for name, fn in (("raw", bench.measure_raw), ("ours", bench.measure_ours)):
-                row[name] = run_section(f"{num_worlds} worlds, {impl}, {name}", fn,
-                                        section_args(args, impl), num_worlds)
-                save()
-            jax.clear_caches()
-            gc.collect()
-    if args.paper_updates > 0:
-        for impl in args.impls:
-            sec = run_section(f"paper, {impl}", measure_paper, args, impl)
-            result["paper"].append({"impl": impl, **sec})
             save()
             jax.clear_caches()
             gc.collect()

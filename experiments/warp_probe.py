@@ -75,9 +75,9 @@ SENSORS = {  # name: MJCF (the site FR_touch is a 2.5 cm sphere at the FR foot c
 
 
 def scene(cone: str = "pyramidal", bodies: str = "", sensor: str = "") -> mujoco.MjModel:
-    """The A1 scene (robot.SCENE_XML) with a touch site on the FR foot, `bodies` added to the
+    """The A1 scene (robot.scene_path("a1")) with a touch site on the FR foot, `bodies` added to the
     world, `sensor` as its one sensor and the friction cone `cone`."""
-    spec = mujoco.MjSpec.from_file(str(robot.SCENE_XML))
+    spec = mujoco.MjSpec.from_file(str(robot.scene_path("a1")))
     spec.body("FR_calf").add_site(name="FR_touch", pos=[0, 0, -0.2], size=[0.025, 0, 0])
     spec.option.cone = getattr(mujoco.mjtCone, f"mjCONE_{cone.upper()}")
     spec.compile()
