@@ -33,6 +33,8 @@ CONTACT_FORCE_THRESHOLD = 1.0  # N, normal force above which a foot counts as to
 # contacts found, then the contact force in the contact frame (normal, tangent, tangent) and the
 # frame's normal and first tangent in the world frame.
 FOOT_SENSOR_DATA = (("found", 1), ("force", 3), ("normal", 3), ("tangent", 3))
+_FOOT_SENSOR_SLICES = tuple(zip(np.cumsum([0] + [n for _, n in FOOT_SENSOR_DATA])[:-1].tolist(),
+                                [n for _, n in FOOT_SENSOR_DATA]))  # (start, size) of each in a slot
 FOOT_CONTACT_SLOTS = 1  # contact points of a foot sphere on the floor plane (MuJoCo's plane-sphere collider)
 SETTLE_SECONDS = 1.0  # s of native simulation that bring the standing robot to rest
 
@@ -302,10 +304,6 @@ def foot_contact_forces(robot: Robot, data, xp=jnp) -> tuple[jax.Array, jax.Arra
     frame = xp.stack([normal, tangent, xp.cross(normal, tangent)], axis=-2)  # (4, slots, 3, 3): rows
     world = xp.einsum("fsi,fsij->fj", force, frame)
     return world, xp.sum(force[..., 0], axis=-1)
-
-
-_FOOT_SENSOR_SLICES = tuple(zip(np.cumsum([0] + [n for _, n in FOOT_SENSOR_DATA])[:-1].tolist(),
-                                [n for _, n in FOOT_SENSOR_DATA]))
 
 
 FOOT_ZONE = 0.03  # m: a thigh or calf geom touching the floor this close to its foot's centre is the foot's contact

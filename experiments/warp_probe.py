@@ -67,6 +67,7 @@ SENSORS = {  # name: MJCF (the site FR_touch is a 2.5 cm sphere at the FR foot c
     "contact geom-geom found force, mindist": _CONTACT + 'data="found force" reduce="mindist"/>',
     "contact geom-geom found force, maxforce": _CONTACT + 'data="found force" reduce="maxforce"/>',
     "contact geom-geom found force, netforce": _CONTACT + 'data="found force" reduce="netforce"/>',
+    "contact geom-geom found force, mindist, nsample 1": _CONTACT + 'nsample="1" data="found force" reduce="mindist"/>',
     "contact geom-geom all data, mindist": _CONTACT + 'data="found force torque dist pos normal tangent" reduce="mindist"/>',
     "contact body-geom found force": '<contact name="s" body1="FR_calf" geom2="floor" num="1" data="found force" reduce="mindist"/>',
     "contact site found force": '<contact name="s" site="FR_touch" num="1" data="found force" reduce="mindist"/>',
