@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 
 from a1_brax import __version__, resources, runfiles
-from a1_brax import eval as evaluation
 from a1_brax.cli_errors import ArgumentParser, cli, path_argument
 from a1_brax.config import ConfigError, available_tasks, load_config
+from a1_brax.evaluation import evaluate
 from a1_brax.logger import read_jsonl
 
 
@@ -52,12 +52,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"no learning curves: {curves} does not read ({err})", file=sys.stderr)
         else:
             print(f"wrote {learning_curves(records, out / 'curves.png', f'{args.task} training')}")
-    eval_args = ["--task", args.task, "--checkpoint", str(policy), "--episodes", str(args.episodes),
-                 "--out", str(out), "--compare-paper", "--video", str(out / f"{args.task}.mp4")]
-    eval_args += ["--debug"] if args.debug else []
-    if args.task == "forward_speed":
-        eval_args.append("--sweep-speeds")
-    return evaluation.main(eval_args)
+    evaluate(policy, args.task, episodes=args.episodes, out_dir=out, compare_paper=True,
+             video=out / f"{args.task}.mp4", sweep_speeds=args.task == "forward_speed")
+    return 0
 
 
 if __name__ == "__main__":

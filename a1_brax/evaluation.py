@@ -1,18 +1,16 @@
 """Evaluation as in the paper's section 5: Table 3 rows, Fig. 4 sweeps, videos, native MuJoCo.
 
-    a1-eval --task forward [--checkpoint runs/forward-...] [--episodes 100]
-        [--out DIR] [--engine mjx|mujoco|both] [--sweep-speeds] [--video FILE.mp4]
-        [--compare-paper]        (or python -m a1_brax.eval ...)
-
-Without --checkpoint it evaluates the task's shipped policy (policies/<task>.msgpack); a
-checkpoint path resolves as `a1_brax.resources.policy_path` says.
+`evaluate` is what `a1-eval` (a1_brax/eval.py) runs: it loads a policy (`load_for_eval`), rolls
+out its episodes (`rollout_episodes`, or `native.rollout_episodes` in the C engine), scores them
+(`summarize`, `markdown_rows`) and writes the JSON and Markdown, a Fig. 4 sweep and a video.
 
 Every episode runs the deterministic policy for up to `env.episode_length` steps with the paper's
 full randomisation and pushes (k_c = 1) and the default fall rule, whatever the policy was trained
-with (`--set randomization.KEY=...` or `--set env.fall_on_knee_contact=...` change them), all episodes in parallel in one jitted rollout. Only each
-world's first episode counts.
+with (overrides such as `randomization.KEY` or `env.fall_on_knee_contact` change them), all
+episodes in parallel in one jitted rollout. Only each world's first episode counts; both engines
+sum it with the same `start_tally` / `tally_step` / `tally_results`.
 
-An omni policy (configs/omni.toml) runs on any task: `--task forward` evaluates it with forward's
+An omni policy (configs/omni.toml) runs on any task: on `forward` it is scored with forward's
 reward, termination and metrics, its observation carrying forward's command as the 3-vector
 (V^, 0, 0) (`task.command_obs = "vector"`), so that its row compares with the specialist's. A
 specialist is refused on another task. Every row also reports the mean absolute tracking error
@@ -21,7 +19,6 @@ of each command axis (V_x, V_y in m/s, W_z in rad/s).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
@@ -32,9 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, runfiles, symmetry, tasks
-from a1_brax.cli_errors import ArgumentParser, cli, path_argument, policy_argument
-from a1_brax.config import (ROBOTS, Config, ConfigError, available_tasks, load_config, as_scored,
-                            with_overrides)
+from a1_brax.config import Config, ConfigError, available_tasks, as_scored, load_config, with_overrides
 from a1_brax.env import A1Env, make_env
 
 PAPER_TABLE3 = {  # mean, std (the paper's Table 3)
@@ -97,6 +92,61 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
     return cfg, env, policy, update
 
 
+def start_tally(start_xy, xp=jnp) -> dict:
+    """The per-episode sums of a rollout of `len(start_xy)` worlds that start at `start_xy` (n, 2)
+    m, before its first step. `xp` is jax.numpy (MJX, inside the jitted scan) or numpy (native
+    MuJoCo, on the host); `tally_step` adds a control step, `tally_results` finishes them."""
+    zeros = xp.zeros(start_xy.shape[0])
+    return {
+        "alive": xp.ones(start_xy.shape[0], bool), "return": zeros, "discounted_return": zeros,
+        "steps": zeros, "fell": zeros, "tracked_velocity_sum": zeros, "max_penetration": zeros,
+        "knee_steps": zeros, "x": start_xy[:, 0], "y": start_xy[:, 1],
+        **{f"reward/{k}": zeros for k in rewards.TERMS},
+        **{f"error_sum_{axis}": zeros for axis in tasks.COMMAND_AXES},
+    }
+
+
+def tally_step(tally: dict, t, gamma: float, *, reward, fell, ended, tracked, penetration, knee,
+               xy, terms: dict, errors, xp=jnp) -> dict:
+    """`tally` after control step `t` (0-based) of each world still in its first episode: its
+    reward (the paper's, never clipped) and reward `terms`, whether it `fell` and whether the
+    episode `ended`, the tracked velocity, the deepest non-foot `penetration` (m), the `knee`
+    contact, the torso's `xy` (n, 2) m and the absolute tracking `errors` (one (n,) per
+    `tasks.COMMAND_AXES`)."""
+    alive = tally["alive"]
+    a = alive.astype(tally["steps"].dtype)
+    new = dict(tally)
+    new["return"] = tally["return"] + a * reward
+    new["discounted_return"] = tally["discounted_return"] + a * gamma**t * reward
+    new["steps"] = tally["steps"] + a
+    new["fell"] = xp.where(alive, fell, tally["fell"])
+    new["tracked_velocity_sum"] = tally["tracked_velocity_sum"] + a * tracked
+    new["max_penetration"] = xp.maximum(tally["max_penetration"], a * penetration)
+    new["knee_steps"] = tally["knee_steps"] + a * knee
+    new["x"] = xp.where(alive, xy[:, 0], tally["x"])
+    new["y"] = xp.where(alive, xy[:, 1], tally["y"])
+    for k in rewards.TERMS:
+        new[f"reward/{k}"] = tally[f"reward/{k}"] + a * terms[k]
+    for axis, error in zip(tasks.COMMAND_AXES, errors):
+        new[f"error_sum_{axis}"] = tally[f"error_sum_{axis}"] + a * error
+    new["alive"] = alive & ~ended
+    return new
+
+
+def tally_results(tally: dict, start_xy, command) -> dict:
+    """The per-episode numpy arrays of `rollout_episodes` from a finished `tally`."""
+    out = {k: np.asarray(v) for k, v in tally.items() if k not in ("alive", "x", "y")}
+    steps = np.maximum(out["steps"], 1)
+    out["mean_tracked_velocity"] = out.pop("tracked_velocity_sum") / steps
+    for axis in tasks.COMMAND_AXES:
+        out[f"tracking_error_{axis}"] = out.pop(f"error_sum_{axis}") / steps
+    start_xy = np.asarray(start_xy)
+    out["distance_x"] = np.asarray(tally["x"]) - start_xy[:, 0]
+    out["distance_y"] = np.asarray(tally["y"]) - start_xy[:, 1]
+    out["command"] = np.asarray(command)
+    return out
+
+
 def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
                      commands: np.ndarray | None = None, gamma: float = 0.998) -> dict:
     """Runs `num_episodes` worlds to their first episode end (or the time limit) at k_c = 1.
@@ -104,12 +154,11 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
     Returns per-episode numpy arrays: return, discounted_return, steps, fell, distance_x,
     distance_y, mean tracked velocity, mean absolute tracking error per command axis
     (`tracking_error_vx`, `_vy`, `_wz`), per-term reward sums, the deepest penetration of a
-    non-foot geom below the floor (`max_penetration`, m) and the steps with a knee on the floor
-    (`knee_steps`). `commands` (num_episodes,)
-    or (num_episodes, 3) replaces the sampled first commands.
+    non-foot geom below the floor (`max_penetration`, m), the steps with a knee on the floor
+    (`knee_steps`) and the last command. `commands` (num_episodes,) or (num_episodes, 3)
+    replaces the sampled first commands.
     """
-    cfg = env.cfg
-    horizon = cfg.env.episode_length
+    horizon = env.cfg.env.episode_length
 
     def run(rng):
         k_reset, _ = jax.random.split(rng)  # (the split keeps earlier results reproducible)
@@ -118,52 +167,26 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
         if commands is not None:
             state = env.with_command(state, commands)
         start_xy = state.pipeline_state.qpos[:, :2]
-        zeros = jnp.zeros(num_episodes)
-        acc = {
-            "alive": jnp.ones(num_episodes, bool), "return": zeros, "discounted_return": zeros,
-            "steps": zeros, "fell": zeros, "tracked_velocity_sum": zeros,
-            "max_penetration": zeros, "knee_steps": zeros,
-            "x": start_xy[:, 0], "y": start_xy[:, 1],
-            **{f"reward/{k}": zeros for k in rewards.TERMS},
-            **{f"error_sum_{axis}": zeros for axis in tasks.COMMAND_AXES},
-        }
 
         def body(carry, t):
-            state, acc = carry
+            state, tally = carry
             action, _ = policy(state.obs, jax.random.PRNGKey(0))
             state = jax.vmap(env.step)(state, action)
-            alive = acc["alive"]
-            a = alive.astype(jnp.float32)
-            new = dict(acc)
-            reward = state.metrics["reward/total"]  # the paper's reward, never clipped
-            new["return"] = acc["return"] + a * reward
-            new["discounted_return"] = acc["discounted_return"] + a * gamma**t * reward
-            new["steps"] = acc["steps"] + a
-            new["fell"] = jnp.where(alive, state.metrics["episode/fell"], acc["fell"])
-            new["tracked_velocity_sum"] = acc["tracked_velocity_sum"] + a * state.metrics["velocity/tracked"]
-            new["max_penetration"] = jnp.maximum(acc["max_penetration"], a * state.metrics["contact/penetration"])
-            new["knee_steps"] = acc["knee_steps"] + a * state.metrics["contact/knee"]
-            new["x"] = jnp.where(alive, state.metrics["torso/x"], acc["x"])
-            new["y"] = jnp.where(alive, state.metrics["torso/y"], acc["y"])
-            for k in rewards.TERMS:
-                new[f"reward/{k}"] = acc[f"reward/{k}"] + a * state.metrics[f"reward/{k}"]
-            for axis in tasks.COMMAND_AXES:
-                new[f"error_sum_{axis}"] = acc[f"error_sum_{axis}"] + a * state.metrics[f"velocity/error_{axis}"]
-            new["alive"] = alive & (state.done == 0)
-            return (state, new), None
+            metrics = state.metrics
+            tally = tally_step(
+                tally, t, gamma, reward=metrics["reward/total"], fell=metrics["episode/fell"],
+                ended=state.done != 0, tracked=metrics["velocity/tracked"],
+                penetration=metrics["contact/penetration"], knee=metrics["contact/knee"],
+                xy=jnp.stack([metrics["torso/x"], metrics["torso/y"]], axis=-1),
+                terms={k: metrics[f"reward/{k}"] for k in rewards.TERMS},
+                errors=[metrics[f"velocity/error_{axis}"] for axis in tasks.COMMAND_AXES])
+            return (state, tally), None
 
-        (state, acc), _ = jax.lax.scan(body, (state, acc), jnp.arange(horizon, dtype=jnp.float32))
-        acc["distance_x"] = acc["x"] - start_xy[:, 0]
-        acc["distance_y"] = acc["y"] - start_xy[:, 1]
-        acc["command"] = state.info["command"] if commands is None else jnp.asarray(commands)
-        return acc
+        (state, tally), _ = jax.lax.scan(body, (state, start_tally(start_xy)),
+                                         jnp.arange(horizon, dtype=jnp.float32))
+        return tally, start_xy, state.info["command"] if commands is None else jnp.asarray(commands)
 
-    out = jax.device_get(jax.jit(run)(jax.random.PRNGKey(seed)))
-    out = {k: np.asarray(v) for k, v in out.items() if k not in ("alive", "x", "y")}
-    out["mean_tracked_velocity"] = out.pop("tracked_velocity_sum") / np.maximum(out["steps"], 1)
-    for axis in tasks.COMMAND_AXES:
-        out[f"tracking_error_{axis}"] = out.pop(f"error_sum_{axis}") / np.maximum(out["steps"], 1)
-    return out
+    return tally_results(*jax.device_get(jax.jit(run)(jax.random.PRNGKey(seed))))
 
 
 def mean_std(x: np.ndarray) -> dict:
@@ -278,89 +301,63 @@ def _plot_sweep(table: list[dict], out_dir: Path) -> None:
         plt.close(fig)
 
 
-def _positive_int(text: str) -> int:
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got '{text}'")
-    return int(text)
 
 
-@cli
-def main(argv: list[str] | None = None) -> int:
-    parser = ArgumentParser(description="Evaluate a trained A1 policy as in the paper.")
-    parser.add_argument("--task", default=None, help=f"one of: {', '.join(available_tasks())} "
-                        "(checked against the policy; an omni policy runs on any)")
-    parser.add_argument("--checkpoint", type=policy_argument, default=None,
-                        help="run directory or policy.msgpack (default: the task's shipped policy)")
-    parser.add_argument("--step", type=int, default=None,
-                        help="evaluate the run's checkpoint of this update (default: its latest policy)")
-    parser.add_argument("--episodes", type=_positive_int, default=100)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=path_argument, default=None,
-                        help="default: <checkpoint dir>/eval, or ./eval for a shipped policy "
-                        "(eval-mirrored with --mirror)")
-    parser.add_argument("--engine", choices=("mjx", "mujoco", "both"), default="mjx")
-    parser.add_argument("--sweep-speeds", action="store_true", help="Fig. 4 (forward_speed only)")
-    parser.add_argument("--video", type=path_argument, default=None, help="render one episode to FILE (.mp4 or .gif)")
-    parser.add_argument("--video-steps", type=int, default=500)
-    parser.add_argument("--compare-paper", action="store_true")
-    parser.add_argument("--robot", choices=ROBOTS, default=None,
-                        help="evaluate on this robot model instead of the one the policy was trained on "
-                        "(the same as --set env.robot=ROBOT)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override the saved config, e.g. --set env.episode_length=1000")
-    parser.add_argument("--mirror", action="store_true",
-                        help="evaluate the policy's left-right mirror image on its mirror task "
-                        "(turn_cw <-> turn_ccw; the others on their own)")
-    parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
-    args = parser.parse_args(argv)
-    from a1_brax.train import parse_overrides
+ENGINES = ("mjx", "mujoco", "both")
 
-    if args.task is not None and args.task not in available_tasks():
-        raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")
-    if args.checkpoint is None:
-        args.checkpoint = resources.shipped_policy(args.task or "forward")
-        if not args.checkpoint.is_file():
-            raise checkpoint.CheckpointError(f"no shipped policy for {args.task or 'forward'}: "
+
+def evaluate(checkpoint_path: Path | None = None, task: str | None = None, *, episodes: int = 100,
+             seed: int = 0, out_dir: Path | None = None, engine: str = "mjx", sweep_speeds: bool = False,
+             video: Path | None = None, video_steps: int = 500, compare_paper: bool = False,
+             overrides: dict | None = None, step: int | None = None, mirror: bool = False) -> dict:
+    """Scores a policy (`load_for_eval`: a run directory or policy file, default the shipped
+    policy of `task`, else forward's) over `episodes` episodes in `engine` (one of ENGINES) and
+    writes `out_dir/<task>.json` (returned) and `.md` (printed); default `out_dir`: the
+    checkpoint's `eval/` folder (`eval-mirrored/` with `mirror`), ./eval for a shipped policy.
+    `sweep_speeds` adds Fig. 4 (forward_speed only), `video` renders `video_steps` steps of one
+    episode. Every bad request fails (ConfigError, CheckpointError) before the first rollout."""
+    if task is not None and task not in available_tasks():
+        raise ConfigError(f"unknown task '{task}'; valid tasks: {', '.join(available_tasks())}")
+    if episodes < 1:
+        raise ConfigError(f"episodes must be a whole number >= 1, got {episodes}")
+    if engine not in ENGINES:
+        raise ConfigError(f"unknown engine '{engine}'; one of: {', '.join(ENGINES)}")
+    if checkpoint_path is None:
+        checkpoint_path = resources.shipped_policy(task or "forward")
+        if not checkpoint_path.is_file():
+            raise checkpoint.CheckpointError(f"no shipped policy for {task or 'forward'}: "
                                              "give --checkpoint RUN_DIR")
-    overrides = parse_overrides(args.overrides)
-    if args.robot is not None:
-        overrides["env.robot"] = args.robot
-    cfg, env, policy, update = load_for_eval(args.checkpoint, args.task, overrides, args.step, args.mirror)
-    if args.sweep_speeds and cfg.task.kind != "speed":  # before the rollouts, not after
+    cfg, env, policy, update = load_for_eval(checkpoint_path, task, overrides, step, mirror)
+    if sweep_speeds and cfg.task.kind != "speed":
         raise ConfigError(f"--sweep-speeds needs the forward_speed task, not '{cfg.task.name}'")
-    out_dir = args.out or resources.output_dir(args.checkpoint, "eval-mirrored" if args.mirror else "eval")
-    runfiles.ensure_writable_dir(out_dir, "--out")  # before the rollouts, not after
-    if args.video is not None:
-        runfiles.ensure_writable_dir(args.video.parent, "--video")
+    out_dir = out_dir or resources.output_dir(checkpoint_path, "eval-mirrored" if mirror else "eval")
+    runfiles.ensure_writable_dir(out_dir, "--out")
+    if video is not None:
+        runfiles.ensure_writable_dir(Path(video).parent, "--video")
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
-    seen_as += " (the policy's mirror image)" if args.mirror else ""
+    seen_as += " (the policy's mirror image)" if mirror else ""
     print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on robot {cfg.env.robot}, "
-          f"{jax.devices()[0]}: "
-          f"{args.episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
+          f"{jax.devices()[0]}: {episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
     rows = []
-    if args.engine in ("mjx", "both"):
-        rows.append(summarize(cfg, rollout_episodes(env, policy, args.episodes, args.seed), "mjx"))
-    if args.engine in ("mujoco", "both"):
+    if engine in ("mjx", "both"):
+        rows.append(summarize(cfg, rollout_episodes(env, policy, episodes, seed), "mjx"))
+    if engine in ("mujoco", "both"):
         from a1_brax import native
 
-        rows.append(summarize(cfg, native.rollout_episodes(env, policy, args.episodes, args.seed), "mujoco"))
+        rows.append(summarize(cfg, native.rollout_episodes(env, policy, episodes, seed), "mujoco"))
     for row in rows:
-        row["mirrored"] = args.mirror
+        row["mirrored"] = mirror
     result = {"task": cfg.task.name, "update": update, "device": str(jax.devices()[0]), "rows": rows}
-    if args.sweep_speeds:
-        result.update(speed_sweep(env, policy, max(args.episodes // len(SWEEP_SPEEDS), 1), args.seed, out_dir))
-    if args.video is not None:
+    if sweep_speeds:
+        result.update(speed_sweep(env, policy, max(episodes // len(SWEEP_SPEEDS), 1), seed, out_dir))
+    if video is not None:
         from a1_brax import render
 
-        render.render_policy_video(env, policy, args.video, steps=args.video_steps, seed=args.seed)
-        result["video"] = str(args.video)
+        render.render_policy_video(env, policy, video, steps=video_steps, seed=seed)
+        result["video"] = str(video)
     runfiles.atomic_write(out_dir / f"{cfg.task.name}.json", json.dumps(result, indent=2) + "\n")
-    table = markdown_rows(rows, args.compare_paper)
+    table = markdown_rows(rows, compare_paper)
     runfiles.atomic_write(out_dir / f"{cfg.task.name}.md", table)
     print(table)
     print(f"wrote {out_dir / (cfg.task.name + '.json')}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return result

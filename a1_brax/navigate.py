@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--engine", choices=("mjx",), default="mjx", help="physics engine (MJX only)")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    from a1_brax.eval import load_for_eval
+    from a1_brax.evaluation import load_for_eval
 
     gains = PursuitGains()
     if args.trials < 1 or args.max_steps < 1:

@@ -19,7 +19,7 @@ import jax
 import mujoco
 import numpy as np
 
-from a1_brax import eval as evaluation
+from a1_brax import evaluation
 
 
 def fingerprint(policy: Path, task: str, episodes: int, steps: int) -> dict:

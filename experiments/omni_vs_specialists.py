@@ -1,7 +1,7 @@
 """An omni policy on each of the five paper tasks, next to that task's specialist.
 
 Both policies run the same episodes (same seed, so the same randomisation draws, pushes and, for
-forward_speed, the same target speeds) with `a1_brax.eval`'s metrics; the omni policy observes the
+forward_speed, the same target speeds) with `a1_brax.evaluation`'s metrics; the omni policy observes the
 task's command as the 3-vector (`eval.omni_on_task`).
 
     python experiments/omni_vs_specialists.py --omni runs/omni-distill --episodes 100 --engine mujoco \
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import jax
 
-from a1_brax import eval as evaluation
+from a1_brax import evaluation
 from a1_brax.config import PAPER_TASKS
 
 

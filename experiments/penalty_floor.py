@@ -18,7 +18,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from a1_brax import eval as evaluation
+from a1_brax import evaluation
 from a1_brax import load_config, make_env, rewards
 
 RESULTS = Path(__file__).resolve().parent / "results"

@@ -19,7 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from a1_brax import checkpoint, eval as evaluation, native  # noqa: E402
+from a1_brax import checkpoint, evaluation, native  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

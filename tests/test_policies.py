@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from a1_brax import checkpoint, eval as evaluation, native
+from a1_brax import checkpoint, evaluation, native
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 SHIPPED = sorted(POLICY_DIR.glob("*.msgpack"))

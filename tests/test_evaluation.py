@@ -1,4 +1,5 @@
-"""Evaluation: Table 3 schema, Fig. 4 sweep, videos, native MuJoCo vs MJX, bad checkpoints."""
+"""a1_brax/evaluation.py and its CLI (eval.py): Table 3 schema, Fig. 4 sweep, videos, native MuJoCo vs
+MJX, bad checkpoints."""
 
 import contextlib
 import dataclasses
@@ -11,7 +12,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from a1_brax import checkpoint, eval as evaluation, native, networks as nets, render, symmetry, tasks
+from a1_brax import checkpoint, evaluation, native, networks as nets, render, rewards, symmetry, tasks
+from a1_brax import eval as eval_cli
 from a1_brax.config import load_config
 from a1_brax.env import make_env
 
@@ -105,11 +107,39 @@ def test_returns_match_a_step_by_step_loop(tiny_forward, forward_episodes):
         assert eps["return"][w] == pytest.approx(r.sum(), rel=1e-5, abs=1e-4)
         assert eps["discounted_return"][w] == pytest.approx(np.sum(gamma ** np.arange(length) * r), rel=1e-5, abs=1e-4)
 
+def test_the_tally_sums_each_world_up_to_its_first_end_alike_in_numpy_and_jax():
+    """The sums both engines keep (MJX in its scan, native MuJoCo on the host): world 0 runs two
+    steps, world 1 falls at its first; nothing counts after a world's end."""
+    start = np.array([[0.0, 0.0], [1.0, 2.0]])
+    for xp in (np, jnp):
+        tally = evaluation.start_tally(xp.asarray(start), xp=xp)
+        for t, ended in enumerate(([False, True], [True, True])):
+            one = lambda values: xp.asarray(values)
+            tally = evaluation.tally_step(
+                tally, t, 0.5, reward=one([1.0, 2.0]), fell=one([0.0, 1.0]), ended=one(ended),
+                tracked=one([0.5, 0.25]), penetration=one([0.01 * (t + 1), 0.0]), knee=one([1.0, 0.0]),
+                xy=xp.asarray(start) + t + 1, terms={k: one([1.0, 2.0]) for k in rewards.TERMS},
+                errors=[one([0.1, 0.2])] * 3, xp=xp)
+        out = evaluation.tally_results(tally, start, np.zeros(2))
+        np.testing.assert_allclose(out["steps"], [2, 1])
+        np.testing.assert_allclose(out["return"], [2.0, 2.0])
+        np.testing.assert_allclose(out["discounted_return"], [1.5, 2.0])
+        np.testing.assert_allclose(out["fell"], [0.0, 1.0])
+        np.testing.assert_allclose(out["distance_x"], [2.0, 1.0])
+        np.testing.assert_allclose(out["distance_y"], [2.0, 1.0])
+        np.testing.assert_allclose(out["max_penetration"], [0.02, 0.0], rtol=1e-6)
+        np.testing.assert_allclose(out["knee_steps"], [2.0, 0.0])
+        np.testing.assert_allclose(out["mean_tracked_velocity"], [0.5, 0.25])
+        np.testing.assert_allclose(out["tracking_error_wz"], [0.1, 0.2], rtol=1e-6)
+        np.testing.assert_allclose(out["reward/velocity"], [2.0, 2.0])
+        assert not {"alive", "x", "y"} & set(out)
+
+
 def test_cli_writes_json_markdown_and_video(tiny_forward, tmp_path):
     path = tiny_forward[0]
     video = tmp_path / "v.gif"
     # 6 episodes and a 20-step video: forward_episodes' and test_rendered_frames' programs
-    rc = evaluation.main(["--task", "forward", "--checkpoint", str(path), "--episodes", "6", "--out", str(tmp_path),
+    rc = eval_cli.main(["--task", "forward", "--checkpoint", str(path), "--episodes", "6", "--out", str(tmp_path),
                           "--video", str(video), "--video-steps", "20", "--compare-paper"])
     assert rc == 0
     result = json.loads((tmp_path / "forward.json").read_text())
@@ -147,16 +177,16 @@ def test_bad_checkpoints_fail_clearly(tiny_forward, tmp_path, capsys):
     path = tiny_forward[0]
     with pytest.raises(checkpoint.CheckpointError, match="holds a policy for task 'forward'"):
         evaluation.load_for_eval(path, "turn_cw")
-    assert evaluation.main(["--task", "forward", "--checkpoint", str(tmp_path / "missing")]) == 2
+    assert eval_cli.main(["--task", "forward", "--checkpoint", str(tmp_path / "missing")]) == 2
     assert "no policy" in capsys.readouterr().err
-    assert evaluation.main(["--task", "nope", "--checkpoint", str(path)]) == 2
+    assert eval_cli.main(["--task", "nope", "--checkpoint", str(path)]) == 2
     assert "valid tasks" in capsys.readouterr().err
     # bad requests fail before any rollout, and write nothing
     out = tmp_path / "out"
     for extra, words in ((["--episodes", "0"], "must be a whole number >= 1"),
                          (["--sweep-speeds"], "--sweep-speeds needs the forward_speed task")):
         with pytest.raises(SystemExit) if extra[0] == "--episodes" else contextlib.nullcontext():
-            assert evaluation.main(["--task", "forward", "--checkpoint", str(path), "--out", str(out)] + extra) == 2
+            assert eval_cli.main(["--task", "forward", "--checkpoint", str(path), "--out", str(out)] + extra) == 2
         assert words in capsys.readouterr().err
     assert not out.exists()
 
@@ -215,7 +245,7 @@ def test_omni_policy_runs_on_a_paper_task(tiny_omni, tmp_path):
     # The mean |V_x - 0.8| of an episode is at least |mean V_x - 0.8| (the tracked velocity).
     assert np.all(eps["tracking_error_vx"] >= np.abs(eps["mean_tracked_velocity"] - 0.8) - 1e-5)
     assert "forward (3-vector command)" in evaluation.markdown_rows([row], compare_paper=True)
-    rc = evaluation.main(["--task", "forward", "--checkpoint", str(tiny_omni), "--episodes", "3",
+    rc = eval_cli.main(["--task", "forward", "--checkpoint", str(tiny_omni), "--episodes", "3",
                           "--out", str(tmp_path)])
     assert rc == 0
     cli_row = json.loads((tmp_path / "forward.json").read_text())["rows"][0]
@@ -272,7 +302,7 @@ def test_a_mirrored_policy_runs_on_the_mirror_task(tmp_path):
         plain(symmetry.mirror_observation(cfg.task, obs), jax.random.PRNGKey(0))[0]), atol=1e-6)
     with pytest.raises(checkpoint.CheckpointError, match="whose mirror image performs 'turn_ccw', not 'turn_cw'"):
         evaluation.load_for_eval(path, "turn_cw", mirror=True)
-    assert evaluation.main(["--checkpoint", str(path), "--mirror", "--episodes", "2"]) == 0
+    assert eval_cli.main(["--checkpoint", str(path), "--mirror", "--episodes", "2"]) == 0
     out = tmp_path / "eval-mirrored"  # not the policy's own eval/ folder
     assert json.loads((out / "turn_ccw.json").read_text())["rows"][0]["mirrored"] is True
     assert "| turn_ccw (mirror image) | a1 | mjx |" in (out / "turn_ccw.md").read_text()
