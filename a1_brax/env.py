@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env, State
+from flax import struct
 from mujoco import mjx
 
 from a1_brax import backend, randomization, rewards, tasks
@@ -60,6 +61,20 @@ OBS_GROUPS = (  # name, size
     ("ang_vel", 3),
     ("contacts", 4),
 )
+
+
+@struct.dataclass
+class Transition:
+    """What `A1Env.transition` gives for one world (or a batch, under vmap) after its physics
+    step; a pytree, so it passes through jit, vmap and `jax.device_get`."""
+
+    obs: jax.Array  # (obs,) the observation (zero where not finite)
+    reward: jax.Array  # () the summed reward terms, never clipped
+    terms: dict  # rewards.TERMS -> () each weighted reward term
+    finite: jax.Array  # () bool, False where the state, observation or reward is not finite
+    terminated: jax.Array  # () bool, the episode ends by a fall (or a non-finite state)
+    truncated: jax.Array  # () bool, the episode ends by the time limit or the arena's bounds
+    command: jax.Array  # the next step's command (redrawn every `task.resample_every` steps)
 
 
 class A1Env(Env):
@@ -148,8 +163,8 @@ class A1Env(Env):
         m = measure(robot, data)
         finite_state = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         t = self.transition(info, m, target, prev_joint_pos, torque, finite_state, noise_rng)
-        obs, reward, terms, finite = t["obs"], t["reward"], t["terms"], t["finite"]
-        terminated, truncated = t["terminated"], t["truncated"]
+        obs, reward, terms, finite = t.obs, t.reward, t.terms, t.finite
+        terminated, truncated = t.terminated, t.truncated
         done = terminated | truncated
         step_count = info["step"] + 1
         episode_return = info["episode_return"] + reward
@@ -162,7 +177,7 @@ class A1Env(Env):
             "prev_joint_pos": m.joint_pos,
             "prev_foot_force": jnp.where(finite, m.foot_force, 0.0),
             "episode_return": episode_return,
-            "command": t["command"],
+            "command": t.command,
         }
         fresh = self._reset(reset_rng, k_c, info["task"])
         new_info = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh.info, stepped_info)
@@ -200,12 +215,12 @@ class A1Env(Env):
         )
 
     def transition(self, info: dict, m: Measurements, target, prev_joint_pos, torque,
-                   finite_state, rng) -> dict:
+                   finite_state, rng) -> Transition:
         """Observation, reward terms and episode end of one world after its physics step.
 
         Shared by the MJX step and the native-MuJoCo evaluation (native.py). Non-finite values
         are zeroed here and flagged (`finite` False), which terminates the episode. The reward
-        uses `info["command"]`; "command" is the next step's (redrawn after every
+        uses `info["command"]`; `Transition.command` is the next step's (redrawn after every
         `task.resample_every` steps), which the observation carries.
         """
         cfg, task = self.cfg, info["task"]
@@ -216,23 +231,11 @@ class A1Env(Env):
             resample = (info["step"] + 1) % every == 0
             command = jnp.where(resample, self._per_task(tasks.sample_command, task, k_cmd), command)
         reward_inputs = rewards.RewardInputs(
-            k_c=info["k_c"],
-            command=info["command"],
-            torso_height=m.torso_height,
-            initial_height=info["initial_height"],
-            lin_vel=m.lin_vel,
-            ang_vel=m.ang_vel,
-            world_lin_vel=m.world_lin_vel,
-            torque=torque,
-            joint_pos=m.joint_pos,
-            prev_joint_pos=prev_joint_pos,
-            joint_vel=m.joint_vel,
-            foot_contact=m.foot_contact,
-            foot_vel=m.foot_vel,
-            foot_ang_vel=m.foot_ang_vel,
-            foot_force=m.foot_force,
-            prev_foot_force=info["prev_foot_force"],
-        )
+            k_c=info["k_c"], command=info["command"], initial_height=info["initial_height"],
+            prev_foot_force=info["prev_foot_force"], prev_joint_pos=prev_joint_pos, torque=torque,
+            torso_height=m.torso_height, lin_vel=m.lin_vel, ang_vel=m.ang_vel, world_lin_vel=m.world_lin_vel,
+            joint_pos=m.joint_pos, joint_vel=m.joint_vel, foot_contact=m.foot_contact,
+            foot_vel=m.foot_vel, foot_ang_vel=m.foot_ang_vel, foot_force=m.foot_force)
         terms = self._per_task(lambda t, x: rewards.compute_rewards(x, t, cfg.reward), task, reward_inputs)
         reward = sum(terms.values())
         obs = self._observation(m, target, prev_joint_pos, command, task, rng)
@@ -243,15 +246,9 @@ class A1Env(Env):
             | jnp.any(jnp.abs(m.torso_xy) > cfg.env.arena_half_size)
         )
         # A non-finite world must leak nothing: zero what it produced before it is reset.
-        return {
-            "obs": jnp.where(finite, obs, 0.0),
-            "reward": jnp.where(finite, reward, 0.0),
-            "terms": {k: jnp.where(finite, v, 0.0) for k, v in terms.items()},
-            "finite": finite,
-            "terminated": terminated,
-            "truncated": truncated,
-            "command": command,
-        }
+        zeroed = lambda x: jnp.where(finite, x, 0.0)
+        return Transition(obs=zeroed(obs), reward=zeroed(reward), terms={k: zeroed(v) for k, v in terms.items()},
+                          finite=finite, terminated=terminated, truncated=truncated, command=command)
 
     # --- helpers ------------------------------------------------------------------------------
     def _settled_data(self) -> mjx.Data:

@@ -1,11 +1,12 @@
 """The same episodes in native MuJoCo (the C engine, on the CPU) instead of MJX.
 
 Physics runs in `mujoco.mj_step` at MuJoCo's default, converged solver settings
-(`converge_solver`), one `MjData` (and one randomised `MjModel`) per episode; the
-PD law, pushes, observation, reward terms, episode end and command redraws (omni) are the
-environment's own (`A1Env.transition`, jitted and vmapped over episodes), fed with measurements
-read off the native data the way `robot.measure` reads them off `mjx.Data`. So a policy that only works through MJX
-artefacts shows up as a gap between the two engines' rows.
+(`converge_solver`), one `MjData` (and one randomised `MjModel`) per episode; the PD law
+(`robot.pd_law`), pushes, observation, reward terms, episode end and command redraws (omni) are
+the environment's own (`A1Env.transition`, jitted and vmapped over episodes), fed with
+measurements that `robot.measure` reads off the native data as it reads them off `mjx.Data`, and
+the episodes are summed by evaluation's tally. So a policy that only works through MJX artefacts
+shows up as a gap between the two engines' rows.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ import numpy as np
 
 from a1_brax import randomization, rewards, tasks
 from a1_brax.env import A1Env
-from a1_brax.robot import TORQUE_LIMIT, Measurements, measure
+from a1_brax.evaluation import start_tally, tally_results, tally_step
+from a1_brax.robot import Measurements, measure
 
 
 _MUJOCO_DEFAULTS = mujoco.MjModel.from_xml_string("<mujoco/>").opt
@@ -48,14 +50,11 @@ def physics_step(env: A1Env, model: mujoco.MjModel, data: mujoco.MjData, target:
     torque (12,) of the last substep. kp, kd: the world's gains (default the robot's); the
     previous action's target acts for the first `latency` substeps, as in `A1Env.step`."""
     robot = env.robot
-    kp = robot.kp if kp is None else kp
-    kd = robot.kd if kd is None else kd
     tau = np.zeros(12)
     push_substeps, push_scale = randomization.push_profile(env.cfg.randomization, env.cfg.env.sim_dt)
     for sub in range(env.cfg.env.substeps):
         acting = previous if sub < latency else target
-        pd = kp * (acting - data.qpos[robot.qpos_adr]) - kd * data.qvel[robot.qvel_adr]
-        tau = strength * np.clip(pd, -TORQUE_LIMIT, TORQUE_LIMIT)
+        tau = robot.pd_torque(acting, data.qpos, data.qvel, strength, kp, kd, xp=np)
         data.ctrl[:] = tau
         data.xfrc_applied[:] = 0.0
         if sub < push_substeps:
@@ -69,7 +68,8 @@ def _stack(dicts: list[dict]) -> Measurements:
 
 
 def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma: float = 0.998) -> dict:
-    """Native-MuJoCo counterpart of `eval.rollout_episodes` (same outputs, same randomisation)."""
+    """Native-MuJoCo counterpart of `evaluation.rollout_episodes` (same outputs, same randomisation,
+    the same tally: `evaluation.tally_step`)."""
     cfg = env.cfg
     robot = env.robot
     n = num_episodes
@@ -97,13 +97,8 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
     transition = jax.jit(jax.vmap(env.transition))
 
     obs = np.asarray(state.obs)
-    alive = np.ones(n, bool)
-    acc = {k: np.zeros(n) for k in ("return", "discounted_return", "steps", "fell", "tracked_velocity_sum",
-                                    "max_penetration", "knee_steps")}
-    acc.update({f"reward/{k}": np.zeros(n) for k in rewards.TERMS})
-    acc.update({f"error_sum_{axis}": np.zeros(n) for axis in tasks.COMMAND_AXES})
     start_xy = np.stack([d.qpos[:2].copy() for d in datas])
-    last_xy = start_xy.copy()
+    tally = start_tally(start_xy, xp=np)
     rng = k_run
     strength = phys["motor_strength"]
     gains = [{k: phys[k][w] for k in ("kp", "kd", "latency") if k in phys} for w in range(n)]
@@ -112,6 +107,7 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
         rng, k_push, k_noise = jax.random.split(rng, 3)
         target = np.asarray(to_target(policy_fn(jnp.asarray(obs))))
         push = np.asarray(push_fn(jax.random.split(k_push, n)))
+        alive = tally["alive"]
         prev_q, torques = [], []
         for w in range(n):
             prev_q.append(datas[w].qpos[robot.qpos_adr].copy())
@@ -124,34 +120,17 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma
         out = jax.device_get(transition(
             info, m, jnp.asarray(target, jnp.float32), jnp.asarray(np.stack(prev_q), jnp.float32),
             jnp.asarray(np.stack(torques), jnp.float32), finite, jax.random.split(k_noise, n)))
-        a = alive.astype(np.float64)
-        acc["return"] += a * out["reward"]
-        acc["discounted_return"] += a * gamma**t * out["reward"]
-        acc["steps"] += a
-        acc["tracked_velocity_sum"] += a * np.asarray(_tracked(env, m))
-        acc["max_penetration"] = np.maximum(acc["max_penetration"], a * np.asarray(m.penetration))
-        acc["knee_steps"] += a * np.asarray(m.knee_contact)
-        errors = np.asarray(_errors(env, m, info["command"]))
-        for k in rewards.TERMS:
-            acc[f"reward/{k}"] += a * out["terms"][k]
-        for i, axis in enumerate(tasks.COMMAND_AXES):
-            acc[f"error_sum_{axis}"] += a * errors[:, i]
-        last_xy = np.where(alive[:, None], np.asarray(m.torso_xy), last_xy)
-        ended = out["terminated"] | out["truncated"]
-        acc["fell"] = np.where(alive, out["terminated"], acc["fell"])
-        alive = alive & ~ended
+        tally = tally_step(
+            tally, t, gamma, reward=out.reward, fell=out.terminated, ended=out.terminated | out.truncated,
+            tracked=np.asarray(_tracked(env, m)), penetration=np.asarray(m.penetration),
+            knee=np.asarray(m.knee_contact), xy=np.asarray(m.torso_xy), terms=out.terms,
+            errors=np.asarray(_errors(env, m, info["command"])).T, xp=np)
         info = {**info, "step": info["step"] + 1, "prev_foot_force": np.asarray(m.foot_force, np.float32),
-                "command": out["command"]}
-        obs = out["obs"]
-        if not alive.any():
+                "command": out.command}
+        obs = out.obs
+        if not tally["alive"].any():
             break
-    acc["mean_tracked_velocity"] = acc.pop("tracked_velocity_sum") / np.maximum(acc["steps"], 1)
-    for axis in tasks.COMMAND_AXES:
-        acc[f"tracking_error_{axis}"] = acc.pop(f"error_sum_{axis}") / np.maximum(acc["steps"], 1)
-    acc["distance_x"] = last_xy[:, 0] - start_xy[:, 0]
-    acc["distance_y"] = last_xy[:, 1] - start_xy[:, 1]
-    acc["command"] = np.asarray(info["command"])
-    return acc
+    return tally_results(tally, start_xy, info["command"])
 
 
 def _tracked(env: A1Env, m: Measurements):

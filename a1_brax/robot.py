@@ -69,15 +69,17 @@ class Robot:
         """m, the torso height of the settled standing robot."""
         return float(self.settled_qpos[2])
 
-    def pd_torque(self, target, qpos, qvel, strength=1.0, kp=None, kd=None):
-        """Joint torques (12,) of the PD law, motor strength applied, clipped to the limit; kp, kd
-        (scalars or (12,)) are the robot's unless given (a world's randomised gains)."""
-        q = qpos[self.qpos_adr]
-        qd = qvel[self.qvel_adr]
-        kp = self.kp if kp is None else kp
-        kd = self.kd if kd is None else kd
-        tau = kp * (target - q) - kd * qd
-        return strength * jnp.clip(tau, -TORQUE_LIMIT, TORQUE_LIMIT)
+    def pd_torque(self, target, qpos, qvel, strength=1.0, kp=None, kd=None, xp=jnp):
+        """`pd_law` at the leg joints of one world's qpos, qvel; kp, kd (scalars or (12,)) are the
+        robot's unless given (a world's randomised gains). `xp`: jax.numpy, or numpy for MjData."""
+        return pd_law(target, qpos[self.qpos_adr], qvel[self.qvel_adr], self.kp if kp is None else kp,
+                      self.kd if kd is None else kd, strength, xp)
+
+
+def pd_law(target, q, qd, kp, kd, strength=1.0, xp=jnp):
+    """Joint torques (12,) of the PD law towards `target` from joint angles `q` and speeds `qd`,
+    clipped to the torque limit, motor strength applied; `xp` is jax.numpy or numpy."""
+    return strength * xp.clip(kp * (target - q) - kd * qd, -TORQUE_LIMIT, TORQUE_LIMIT)
 
 
 def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names) -> np.ndarray:
@@ -160,7 +162,7 @@ def load_mj_model(env_cfg: EnvConfig) -> mujoco.MjModel:
     # Menagerie's impratio-100 contacts stable at the env's few solver iterations, where with
     # implicit damping they diverge under pushes (docs/MODEL.md, "Solver").
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
-    # The PD law (Robot.pd_torque) clips to strength * TORQUE_LIMIT; MuJoCo must not clip again at
+    # The PD law (`pd_law`) clips to strength * TORQUE_LIMIT; MuJoCo must not clip again at
     # the XML's ctrlrange, or a motor strength > 1 would be capped at 33.5 N*m while the torque
     # and work rewards see the unclipped torque.
     model.actuator_ctrllimited[:] = 0
@@ -178,8 +180,7 @@ def _settle(model: mujoco.MjModel, robot_ids: dict, kp: float, kd: float) -> np.
     foot_radius = model.geom_size[robot_ids["foot_geoms"][0]][0]
     data.qpos[2] += foot_radius - lowest_foot
     for _ in range(int(SETTLE_SECONDS / model.opt.timestep)):
-        tau = kp * (STANDING_POSE - data.qpos[qadr]) - kd * data.qvel[vadr]
-        data.ctrl[:] = np.clip(tau, -TORQUE_LIMIT, TORQUE_LIMIT)
+        data.ctrl[:] = pd_law(STANDING_POSE, data.qpos[qadr], data.qvel[vadr], kp, kd, xp=np)
         mujoco.mj_step(model, data)
     qpos = data.qpos.copy()
     qpos[:2] = 0.0
@@ -200,7 +201,9 @@ def _geom_ids(model: mujoco.MjModel, floor: int, feet: np.ndarray, trunk: int) -
 
 
 @functools.lru_cache(maxsize=8)
-def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
+def load_robot(env_cfg: EnvConfig) -> Robot:
+    """Loads (once per physics config) the robot `env_cfg.robot` with the config's timestep,
+    solver and gains."""
     model = load_mj_model(env_cfg)
     joints = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, JOINTS)
     actuators = _ids(model, mujoco.mjtObj.mjOBJ_ACTUATOR, [j.removesuffix("_joint") for j in JOINTS])
@@ -215,9 +218,7 @@ def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
         raise ValueError("the foot contact sensors expect sphere feet on a plane floor (FOOT_CONTACT_SLOTS)")
     sensors = _ids(model, mujoco.mjtObj.mjOBJ_SENSOR, [f"{leg}_foot_contact" for leg in LEGS])
     ids = dict(
-        trunk_body=trunk,
-        floor_geom=floor,
-        foot_geoms=feet,
+        trunk_body=trunk, floor_geom=floor, foot_geoms=feet,
         foot_bodies=_ids(model, mujoco.mjtObj.mjOBJ_BODY, [f"{leg}_calf" for leg in LEGS]),
         foot_sites=_ids(model, mujoco.mjtObj.mjOBJ_SITE, [f"{leg}_foot" for leg in LEGS]),
         foot_sensor_adr=model.sensor_adr[sensors][:, None] + np.arange(model.sensor_dim[sensors[0]]),
@@ -237,12 +238,6 @@ def _load_robot_cached(env_cfg: EnvConfig) -> Robot:
         settled_qpos=_settle(model, ids, env_cfg.kp, env_cfg.kd),
         **ids,
     )
-
-
-def load_robot(env_cfg: EnvConfig) -> Robot:
-    """Loads (once per physics config) the robot `env_cfg.robot` with the config's timestep,
-    solver and gains."""
-    return _load_robot_cached(env_cfg)
 
 
 def quat_to_rotmat(quat: jax.Array, xp=jnp) -> jax.Array:

@@ -15,7 +15,7 @@ import pytest
 
 from a1_brax import rewards
 from a1_brax.config import TASKS, ConfigError, load_config
-from a1_brax.env import make_env
+from a1_brax.env import Transition, make_env
 from a1_brax.robot import CONTACT_FORCE_THRESHOLD, JOINTS, TORQUE_LIMIT
 from conftest import native_data, native_foot_forces, random_rollout, set_info
 
@@ -633,10 +633,11 @@ def test_a_world_of_a_task_set_plays_its_own_task():
         m = measure(both.robot, data)
         args = (m, mine.info["last_target"], m.joint_pos, jnp.zeros(12), jnp.asarray(True), jax.random.PRNGKey(9))
         got, want = both.transition(mine.info, *args), alone[task].transition(theirs.info, *args)
+        assert isinstance(got, Transition) and jax.tree.structure(got) == jax.tree.structure(want)  # a pytree
         for name in rewards.TERMS:
-            assert float(got["terms"][name]) == pytest.approx(float(want["terms"][name]), rel=1e-6, abs=1e-9), name
-        np.testing.assert_array_equal(np.asarray(got["obs"]), np.asarray(want["obs"]))
-        terms[task] = got["terms"]
+            assert float(got.terms[name]) == pytest.approx(float(want.terms[name]), rel=1e-6, abs=1e-9), name
+        np.testing.assert_array_equal(np.asarray(got.obs), np.asarray(want.obs))
+        terms[task] = got.terms
     # The two tasks really differ here: forward pays V_x / 0.8, turn_cw pays -W_z / 1.0.
     v, w = float(m.lin_vel[0]), float(m.ang_vel[2])
     assert v > 0.4 and w < -0.6

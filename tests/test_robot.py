@@ -292,6 +292,10 @@ def test_pd_torque(robot):
     got = np.asarray(robot.pd_torque(jnp.asarray(target), jnp.asarray(qpos), jnp.asarray(qvel)))
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-4)
     assert robot.kp == 60.0 and robot.kd == 1.5  # configs/base.toml
+    # The same law in numpy (native MuJoCo's MjData), exactly: pd_law with xp = numpy.
+    host = robot.pd_torque(target, qpos, qvel, xp=np)
+    assert isinstance(host, np.ndarray) and host.dtype == np.float64
+    np.testing.assert_array_equal(host, np.clip(raw, -33.5, 33.5))
 
 
 def test_pd_torque_clips_to_limit(robot):
