@@ -1,6 +1,6 @@
-"""Export the deterministic policy to ONNX for a robot-side runtime.
+"""Export the deterministic policy to ONNX (the one format) for a robot-side runtime.
 
-    a1-export --checkpoint RUN_DIR_OR_POLICY_FILE --format onnx [--out FILE.onnx]
+    a1-export --checkpoint RUN_DIR_OR_POLICY_FILE [--out FILE.onnx]
         [--check-samples 1024] [--atol 1e-4] [--seed 0]        (or python -m a1_brax.export ...)
 
 The exported graph is the policy's action *mean* (what evaluation runs), with the observation
@@ -67,7 +67,6 @@ OPSET = 17
 INPUT_NAME = "obs"
 OUTPUT_NAME = "action"
 ACTION_SIZE = 12
-FORMATS = ("onnx",)
 
 OBS_UNITS = {
     "torso_height": ("m", "torso (trunk frame origin) height above the floor"),
@@ -368,7 +367,6 @@ def main(argv: list[str] | None = None) -> int:
         description="Export the deterministic A1 policy (observation normalisation baked in) to ONNX.")
     parser.add_argument("--checkpoint", type=policy_argument, required=True,
                         help="run directory or policy.msgpack (policies/<task>.msgpack: the shipped one)")
-    parser.add_argument("--format", choices=FORMATS, default="onnx")
     parser.add_argument("--out", type=path_argument, default=None,
                         help="FILE.onnx (default: RUN_DIR/policy.onnx, or X.onnx beside X.msgpack, ./X.onnx "
                              "for a shipped policy); FILE.json is written beside it")

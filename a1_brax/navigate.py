@@ -1,7 +1,7 @@
 """Go to goal: a pursuit law turns the torso pose and the current waypoint into an omni command.
 
     a1-navigate --checkpoint OMNI_RUN_OR_POLICY --waypoints "2,0 2,2 0,2"
-        [--trials 20] [--max-steps 3000] [--seed 0] [--out DIR] [--video FILE.mp4] [--engine mjx]
+        [--trials 20] [--max-steps 3000] [--seed 0] [--out DIR] [--video FILE.mp4]
     (or python -m a1_brax.navigate ...; policies/omni.msgpack and --skills policies name the
     shipped policies, a1_brax.resources.policy_path)
 
@@ -21,9 +21,9 @@ Waypoints are given in the robot's start frame (start at the origin, facing +x).
 Every trial runs the omni policy (deterministic) with full randomisation and pushes (k_c = 1);
 the command is written into the state (`A1Env.with_command`: `info["command"]` and the
 observation) before each step, and the env's own redraws are off (`task.resample_every = 0`).
-All trials run in one jitted `lax.scan` over control steps, vmapped over trials. A trial ends
-where it falls, or where it leaves the box |x|, |y| <= max |waypoint coordinate| + ARENA_MARGIN
-(the env's arena, set so). Output (JSON, Markdown, a PNG of the paths; default `<checkpoint dir>/navigate`):
+All trials run in MJX (the only engine here), in one jitted `lax.scan` over control steps,
+vmapped over trials. A trial ends where it falls, or where it leaves the box |x|, |y| <= max
+|waypoint coordinate| + ARENA_MARGIN (the env's arena, set so). Output (JSON, Markdown, a PNG of the paths; default `<checkpoint dir>/navigate`):
 reach rate (fraction of trials that reached every waypoint), per waypoint the fraction of trials
 that reached it and the mean / std time from the start until they did (s), and the falls.
 """
@@ -304,7 +304,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--paper-commands", action="store_true",
                         help="send the omni policy the pursuit command snapped to a paper command "
                              "(walk straight or turn on the spot at 1 rad/s), as --skills picks them")
-    parser.add_argument("--engine", choices=("mjx",), default="mjx", help="physics engine (MJX only)")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     from a1_brax.evaluation import load_for_eval
@@ -343,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     figure = plot_paths(waypoints, trials["path"], gains.reach_radius, out_dir / "navigate_paths.png")
     result = {"checkpoint": str(source), "skills": args.skills is not None,
               "paper_commands": args.paper_commands, "update": update, "device": str(jax.devices()[0]),
-              "engine": args.engine, "max_steps": args.max_steps, "ctrl_dt": cfg.env.ctrl_dt, "seed": args.seed,
+              "engine": "mjx", "max_steps": args.max_steps, "ctrl_dt": cfg.env.ctrl_dt, "seed": args.seed,
               "gains": dataclasses.asdict(gains), **summary, "figure": str(figure)}
     if args.video is not None:
         from a1_brax import render

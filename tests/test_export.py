@@ -78,7 +78,7 @@ def test_onnx_matches_jax_policy(tmp_path, task, activation):
 def test_cli_writes_model_and_sidecar(tmp_path, capsys):
     cfg, _, _, normalizer, path = _tiny_policy(tmp_path, "forward_speed", "elu")
     # A run directory works, and the default output is RUN_DIR/policy.onnx.
-    assert export.main(["--checkpoint", str(tmp_path), "--format", "onnx", "--check-samples", "64"]) == 0
+    assert export.main(["--checkpoint", str(tmp_path), "--check-samples", "64"]) == 0
     printed = capsys.readouterr().out
     assert "max abs diff" in printed
     out = tmp_path / "policy.onnx"
@@ -116,8 +116,11 @@ def test_corrupt_or_missing_checkpoint_exits_with_2(tmp_path, capsys):
     _, _, _, _, path = _tiny_policy(tmp_path)
     with pytest.raises(checkpoint.CheckpointError, match="no policy"):
         export.export_onnx(tmp_path / "missing")
-    assert export.main(["--checkpoint", str(tmp_path / "missing"), "--format", "onnx"]) == 2
+    assert export.main(["--checkpoint", str(tmp_path / "missing")]) == 2
     assert "error: no policy" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # ONNX is the one format: no --format to choose it
+        export.main(["--checkpoint", str(tmp_path / "missing"), "--format", "onnx"])
+    assert "unrecognized arguments: --format" in capsys.readouterr().err
 
     path.write_bytes(path.read_bytes()[:100])
     with pytest.raises(checkpoint.CheckpointError, match="not a readable"):

@@ -142,6 +142,9 @@ def test_cli_refuses_a_specialist_and_bad_waypoints(tiny_policies, capsys):
     assert "task 'forward' (49 observations)" in err and "needs an omni policy" in err
     assert navigate.main(["--checkpoint", str(tiny_policies["omni"]), "--waypoints", "1,0 x"]) == 2
     assert "not 'x,y'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # MJX is the one engine: no --engine to choose it
+        navigate.main(["--checkpoint", str(tiny_policies["omni"]), "--waypoints", "1,0", "--engine", "mjx"])
+    assert "unrecognized arguments: --engine" in capsys.readouterr().err
 
 
 def test_skill_index_picks_forward_ahead_and_the_turn_towards_the_waypoint():
