@@ -26,6 +26,7 @@ vmapped over trials. A trial ends where it falls, or where it leaves the box |x|
 |waypoint coordinate| + ARENA_MARGIN (the env's arena, set so). Output (JSON, Markdown, a PNG of the paths; default `<checkpoint dir>/navigate`):
 reach rate (fraction of trials that reached every waypoint), per waypoint the fraction of trials
 that reached it and the mean / std time from the start until they did (s), and the falls.
+`run_navigation` does all of it; `main` only reads the command line.
 """
 
 from __future__ import annotations
@@ -284,6 +285,67 @@ def plot_paths(waypoints: np.ndarray, paths: np.ndarray, reach_radius: float, pa
     return path
 
 
+def run_navigation(waypoints: np.ndarray, checkpoint_path: Path | None = None, skills: Path | None = None, *,
+                   trials: int = 20, max_steps: int = 3000, seed: int = 0, out_dir: Path | None = None,
+                   video: Path | None = None, paper_commands: bool = False,
+                   gains: PursuitGains = PursuitGains()) -> dict:
+    """`trials` trials towards `waypoints` (K, 2) (start frame) of the omni policy at
+    `checkpoint_path` (with `paper_commands`, fed `paper_command`), or of the specialists
+    `skills`/<task>.msgpack (SKILLS, `skill_actor`); writes `out_dir/navigate.json` (returned),
+    `navigate.md` (printed) and the paths' PNG, default `<checkpoint dir>/navigate`, and with
+    `video` the first trial's video. Bad requests fail before the trials."""
+    from a1_brax.evaluation import load_for_eval
+
+    if trials < 1 or max_steps < 1:
+        raise ConfigError(f"--trials and --max-steps must be >= 1, got {trials} and {max_steps}")
+    if (checkpoint_path is None) == (skills is None):
+        raise ConfigError("give an omni policy (--checkpoint) or the specialists (--skills), one of them")
+    overrides = {"task.resample_every": 0, "env.episode_length": max_steps,
+                 "env.arena_half_size": float(np.abs(waypoints).max()) + ARENA_MARGIN}
+    if skills is not None:
+        loaded = [load_for_eval(Path(skills) / f"{task}.msgpack", task, overrides) for task in SKILLS]
+        cfg, env, _, update = loaded[0]
+        act = skill_actor(tuple(policy for _, _, policy, _ in loaded), gains)
+        source = skills
+    else:
+        cfg, env, policy, update = load_for_eval(checkpoint_path, None, overrides)
+        if cfg.task.kind != "omni":
+            raise checkpoint.CheckpointError(
+                f"{checkpoint_path} holds a policy for task '{cfg.task.name}' ({env.observation_size} "
+                "observations); navigation needs an omni policy (52 observations ending in the command "
+                "(V_x^, V_y^, W_z^)): make train TASK=omni, or --skills policies")
+        act = omni_actor(env, policy)
+        if paper_commands:
+            act = snapped_actor(act, gains)
+        source = checkpoint_path
+    out_dir = out_dir or resources.output_dir(source, "navigate")
+    runfiles.ensure_writable_dir(out_dir, "--out")  # before the trials, not after
+    if video is not None:
+        runfiles.ensure_writable_dir(Path(video).parent, "--video")
+    print(f"navigating {len(waypoints)} waypoints (policy after {update} updates) on {jax.devices()[0]}: "
+          f"{trials} trials of up to {max_steps} steps, k_c = 1", flush=True)
+    outcome = run_trials(env, act, waypoints, trials, max_steps, gains, seed, keep_qpos=video is not None)
+    summary = summarize(waypoints, outcome, cfg.env.ctrl_dt)
+    figure = plot_paths(waypoints, outcome["path"], gains.reach_radius, out_dir / "navigate_paths.png")
+    result = {"checkpoint": str(source), "skills": skills is not None,
+              "paper_commands": paper_commands, "update": update, "device": str(jax.devices()[0]),
+              "engine": "mjx", "max_steps": max_steps, "ctrl_dt": cfg.env.ctrl_dt, "seed": seed,
+              "gains": dataclasses.asdict(gains), **summary, "figure": str(figure)}
+    if video is not None:
+        from a1_brax import render
+
+        every = 2
+        frames = render.render_frames(env, outcome["qpos"][0], every=every)
+        render.write_video(frames, video, fps=1.0 / (cfg.env.ctrl_dt * every))
+        result["video"] = str(video)
+    runfiles.atomic_write(out_dir / "navigate.json", json.dumps(result, indent=2) + "\n")
+    table = markdown(summary)
+    runfiles.atomic_write(out_dir / "navigate.md", table)
+    print(table)
+    print(f"wrote {out_dir / 'navigate.json'}, {figure}")
+    return result
+
+
 @cli
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(description="Drive an omni A1 policy through waypoints with a pursuit law.")
@@ -306,58 +368,10 @@ def main(argv: list[str] | None = None) -> int:
                              "(walk straight or turn on the spot at 1 rad/s), as --skills picks them")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    from a1_brax.evaluation import load_for_eval
-
-    gains = PursuitGains()
-    if args.trials < 1 or args.max_steps < 1:
-        raise ConfigError(f"--trials and --max-steps must be >= 1, got {args.trials} and {args.max_steps}")
-    waypoints = parse_waypoints(args.waypoints)
-    overrides = {"task.resample_every": 0, "env.episode_length": args.max_steps,
-                 "env.arena_half_size": float(np.abs(waypoints).max()) + ARENA_MARGIN}
-    if args.skills is not None:
-        loaded = [load_for_eval(args.skills / f"{task}.msgpack", task, overrides) for task in SKILLS]
-        cfg, env, _, update = loaded[0]
-        act = skill_actor(tuple(policy for _, _, policy, _ in loaded), gains)
-        source = args.skills
-    else:
-        cfg, env, policy, update = load_for_eval(args.checkpoint, None, overrides)
-        if cfg.task.kind != "omni":
-            raise checkpoint.CheckpointError(
-                f"{args.checkpoint} holds a policy for task '{cfg.task.name}' ({env.observation_size} "
-                "observations); navigation needs an omni policy (52 observations ending in the command "
-                "(V_x^, V_y^, W_z^)): make train TASK=omni, or --skills policies")
-        act = omni_actor(env, policy)
-        if args.paper_commands:
-            act = snapped_actor(act, gains)
-        source = args.checkpoint
-    out_dir = args.out or resources.output_dir(source, "navigate")
-    runfiles.ensure_writable_dir(out_dir, "--out")  # before the trials, not after
-    if args.video is not None:
-        runfiles.ensure_writable_dir(args.video.parent, "--video")
-    print(f"navigating {len(waypoints)} waypoints (policy after {update} updates) on {jax.devices()[0]}: "
-          f"{args.trials} trials of up to {args.max_steps} steps, k_c = 1", flush=True)
-    trials = run_trials(env, act, waypoints, args.trials, args.max_steps, gains, args.seed,
-                        keep_qpos=args.video is not None)
-    summary = summarize(waypoints, trials, cfg.env.ctrl_dt)
-    figure = plot_paths(waypoints, trials["path"], gains.reach_radius, out_dir / "navigate_paths.png")
-    result = {"checkpoint": str(source), "skills": args.skills is not None,
-              "paper_commands": args.paper_commands, "update": update, "device": str(jax.devices()[0]),
-              "engine": "mjx", "max_steps": args.max_steps, "ctrl_dt": cfg.env.ctrl_dt, "seed": args.seed,
-              "gains": dataclasses.asdict(gains), **summary, "figure": str(figure)}
-    if args.video is not None:
-        from a1_brax import render
-
-        every = 2
-        frames = render.render_frames(env, trials["qpos"][0], every=every)
-        render.write_video(frames, args.video, fps=1.0 / (cfg.env.ctrl_dt * every))
-        result["video"] = str(args.video)
-    runfiles.atomic_write(out_dir / "navigate.json", json.dumps(result, indent=2) + "\n")
-    table = markdown(summary)
-    runfiles.atomic_write(out_dir / "navigate.md", table)
-    print(table)
-    print(f"wrote {out_dir / 'navigate.json'}, {figure}")
+    run_navigation(parse_waypoints(args.waypoints), args.checkpoint, args.skills, trials=args.trials,
+                   max_steps=args.max_steps, seed=args.seed, out_dir=args.out, video=args.video,
+                   paper_commands=args.paper_commands)
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -142,6 +142,10 @@ def test_cli_refuses_a_specialist_and_bad_waypoints(tiny_policies, capsys):
     assert "task 'forward' (49 observations)" in err and "needs an omni policy" in err
     assert navigate.main(["--checkpoint", str(tiny_policies["omni"]), "--waypoints", "1,0 x"]) == 2
     assert "not 'x,y'" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="one of them"):  # the library call: one policy source
+        navigate.run_navigation(np.array([[1.0, 0.0]]), tiny_policies["omni"], tiny_policies["omni"])
+    with pytest.raises(ConfigError, match="must be >= 1"):
+        navigate.run_navigation(np.array([[1.0, 0.0]]), tiny_policies["omni"], trials=0)
     with pytest.raises(SystemExit):  # MJX is the one engine: no --engine to choose it
         navigate.main(["--checkpoint", str(tiny_policies["omni"]), "--waypoints", "1,0", "--engine", "mjx"])
     assert "unrecognized arguments: --engine" in capsys.readouterr().err
