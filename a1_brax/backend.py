@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from a1_brax.config import ALLOWED, ConfigError
+from a1_brax.schema import ALLOWED, ConfigError
 
 IMPLS = ALLOWED["env.impl"]
 

@@ -28,6 +28,8 @@ import traceback
 from pathlib import Path
 from typing import Callable
 
+from a1_brax.schema import ConfigError
+
 # While a command runs: whether it was given --debug (tracebacks and the libraries' logs shown).
 DEBUG = False
 
@@ -72,8 +74,6 @@ def cli(main: Callable[[list[str]], int]) -> Callable[[list[str] | None], int]:
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """The exception types that `cli` reports in one line."""
-    from a1_brax.config import ConfigError  # light (tomllib only); imported late for no cycle
-
     return UserError, ConfigError, OSError, tomllib.TOMLDecodeError, json.JSONDecodeError
 
 

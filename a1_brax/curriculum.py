@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from a1_brax.config import CurriculumConfig
+from a1_brax.schema import CurriculumConfig
 
 
 def curriculum_factor(update, num_updates: int, cfg: CurriculumConfig):

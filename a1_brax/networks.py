@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from a1_brax.config import PPOConfig
+from a1_brax.schema import PPOConfig
 
 ACTIVATIONS = {"elu": nn.elu, "relu": nn.relu, "tanh": nn.tanh, "swish": nn.swish}
 DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}  # ppo.network_dtype

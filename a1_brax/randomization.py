@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from a1_brax.config import ConfigError, RandomizationConfig
+from a1_brax.schema import ConfigError, RandomizationConfig
 from a1_brax.robot import Robot
 
 # The draws beyond the paper, each from its own key (so that turning one on leaves the others'

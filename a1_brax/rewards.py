@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from a1_brax import tasks
-from a1_brax.config import RewardConfig, TaskConfig
+from a1_brax.schema import RewardConfig, TaskConfig
 
 TERMS = (
     "velocity", "transverse_rotation", "torso_height", "torque", "joint_speed", "slip", "work",

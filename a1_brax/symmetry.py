@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from a1_brax import tasks
-from a1_brax.config import TaskConfig
+from a1_brax.schema import TaskConfig
 from a1_brax.env import OBS_GROUPS
 
 TURN_NAMES = {-1.0: "turn_cw", 1.0: "turn_ccw"}  # a turn task's name by its direction D

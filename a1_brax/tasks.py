@@ -10,16 +10,12 @@
                                r_transverse_rotation = k_c * (V_x^2 + V_y^2).
 `omni`:                        the command c = (V_x^, V_y^, W_z^) (3,), drawn per episode and every
                                `resample_every` steps (`sample_command`), appended to the observation;
-                               r_velocity = (k_xy + k_z) / 2 (`tracking_combine = "mean"`) or
-                               k_xy * k_z ("product"), k_xy = k(|v_xy - c_xy|, |c_xy|, f_v),
-                               k_z = k(|W_z - c_z|, |c_z|, f_w), with the linear kernel
-                               k(e, c, f) = max(1 - e / max(c, f), 0) (`tracking_kernel =
-                               "linear"`, floors f = `tracking_floor`), or exp(-e^2 / s2),
-                               s2 = `tracking_sigma_sq` ("gaussian");
+                               r_velocity = (k_xy + k_z) / 2, k_xy = k(|v_xy - c_xy|, |c_xy|, f_v),
+                               k_z = k(|W_z - c_z|, |c_z|, f_w), k(e, c, f) = max(1 - e / max(c, f), 0)
+                               with the floors f = `tracking_floor`;
                                r_transverse_rotation = k_c * (|v_xy - c_xy|^2 + (W_z - c_z)^2).
-On a paper command the linear product is the paper's term: forward (0.8, 0, 0) going straight
-pays V_x / 0.8 up to the target (then falls off as forward_speed's does), standing still 0; the
-mean pays (1 + V_x / 0.8) / 2 there, so that a robot off one axis still learns from the other.
+On a paper command the mean pays (1 + V_x / 0.8) / 2 for forward (0.8, 0, 0) going straight up
+to the target, so that a robot off one axis still learns from the other.
 The paper tasks' command is a scalar (V^ or W^); `command_vector` writes any task's command as the
 omni 3-vector (forward: (V^, 0, 0), backward: (-V^, 0, 0), turn_cw: (0, 0, -W^), ...).
 Velocities are the torso's, in the torso frame (m/s, rad/s).
@@ -27,12 +23,11 @@ Velocities are the torso's, in the torso frame (m/s, rad/s).
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import jax.numpy as jnp
 
-from a1_brax.config import PAPER_TASKS, TaskConfig, load_config
+from a1_brax.config import paper_tasks
+from a1_brax.schema import TaskConfig
 
 MIN_DESIRED_SPEED = 0.05  # guards the division by V^ when a sampled target is near zero
 COMMAND_AXES = ("vx", "vy", "wz")  # the omni command's components: V_x^, V_y^ (m/s), W_z^ (rad/s)
@@ -62,12 +57,6 @@ def command_observation(task: TaskConfig, command: jax.Array) -> jax.Array:
     if size == 3:
         return command_vector(task, command)
     return jnp.asarray(command, jnp.float32)[..., None][..., :size]
-
-
-@functools.cache
-def paper_tasks() -> tuple[TaskConfig, ...]:
-    """The five paper tasks as `configs/<task>.toml` define them (omni draws their commands)."""
-    return tuple(load_config(name).task for name in PAPER_TASKS)
 
 
 def _sample_omni(task: TaskConfig, rng: jax.Array) -> jax.Array:
@@ -122,18 +111,14 @@ def transverse_rotation(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array
 
 
 def _omni_tracking(task: TaskConfig, v_xy: jax.Array, w_z: jax.Array, command: jax.Array) -> jax.Array:
-    """() the omni velocity term in [0, 1]: the planar and the yaw kernels, averaged or multiplied."""
-    planar_sq = jnp.sum((v_xy - command[:2]) ** 2)
-    yaw_sq = (w_z - command[2]) ** 2
-    if task.tracking_kernel == "gaussian":
-        k_xy = jnp.exp(-planar_sq / task.tracking_sigma_sq)
-        k_z = jnp.exp(-yaw_sq / task.tracking_sigma_sq)
-    else:
-        floor_v, floor_w = task.tracking_floor
-        # sqrt(x + eps) keeps the gradient finite at zero error; the error it adds is 1e-6 m/s.
-        k_xy = jnp.maximum(1.0 - jnp.sqrt(planar_sq + 1e-12) / jnp.maximum(jnp.linalg.norm(command[:2]), floor_v), 0.0)
-        k_z = jnp.maximum(1.0 - jnp.sqrt(yaw_sq + 1e-12) / jnp.maximum(jnp.abs(command[2]), floor_w), 0.0)
-    return k_xy * k_z if task.tracking_combine == "product" else 0.5 * (k_xy + k_z)
+    """() the omni velocity term in [0, 1]: the planar and the yaw kernels, averaged."""
+    floor_v, floor_w = task.tracking_floor
+    # sqrt(x + eps) keeps the gradient finite at zero error; the error it adds is 1e-6 m/s.
+    planar = jnp.sqrt(jnp.sum((v_xy - command[:2]) ** 2) + 1e-12)
+    yaw = jnp.sqrt((w_z - command[2]) ** 2 + 1e-12)
+    k_xy = jnp.maximum(1.0 - planar / jnp.maximum(jnp.linalg.norm(command[:2]), floor_v), 0.0)
+    k_z = jnp.maximum(1.0 - yaw / jnp.maximum(jnp.abs(command[2]), floor_w), 0.0)
+    return 0.5 * (k_xy + k_z)
 
 
 def tracked_velocity(task: TaskConfig, lin_vel: jax.Array, ang_vel: jax.Array) -> jax.Array:

@@ -1,4 +1,4 @@
-"""a1_brax/config.py: loading, validation, CLI overrides, immutability, round trip."""
+"""a1_brax/config.py and schema.py: loading, validation, CLI overrides, immutability, round trip."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from a1_brax.config import (
     available_tasks,
     config_from_dict,
     load_config,
+    paper_tasks,
     with_overrides,
 )
 
@@ -209,10 +210,26 @@ def test_a_ppo_run_is_not_held_to_the_distillation_batch():
     assert cfg.distill.num_minibatches == 4
 
 
+def test_saved_configs_read_past_the_removed_tracking_options():
+    """A saved config (a shipped policy's, say) still holds the removed omni kernel keys with the
+    one behaviour that remains, and reads back; one made with another kernel is refused."""
+    saved = load_config("omni").to_dict()
+    saved["task"].update(tracking_kernel="linear", tracking_combine="mean", tracking_sigma_sq=0.25)
+    assert config_from_dict(saved) == load_config("omni")
+    saved["task"]["tracking_combine"] = "product"
+    with pytest.raises(ConfigError, match="'task.tracking_combine' = 'product': that option was removed"):
+        config_from_dict(saved)
+
+
+def test_paper_tasks_come_from_their_config_files():
+    assert [t.name for t in paper_tasks()] == ["forward", "forward_speed", "backward", "turn_cw", "turn_ccw"]
+    for task in paper_tasks():
+        assert task == load_config(task.name).task
+
+
 def test_omni_task_keys():
     task = load_config("omni").task
-    assert (task.resample_every, task.paper_command_prob, task.tracking_sigma_sq) == (500, 0.5, 0.25)
-    assert (task.tracking_kernel, task.tracking_combine, task.tracking_floor) == ("linear", "mean", (0.5, 1.0))
+    assert (task.resample_every, task.paper_command_prob, task.tracking_floor) == (500, 0.5, (0.5, 1.0))
     assert task.command_ranges.vx == (-1.0, 1.0) and task.command_ranges.vy == (-0.5, 0.5)
     assert task.command_ranges.wz == (-1.2, 1.2) and task.command_obs == "auto"
     for name in PAPER_TASKS:  # the paper tasks keep one command per episode
@@ -229,9 +246,9 @@ def test_omni_task_keys():
         ("task.resample_every", -1, ">= 0"),
         ("task.resample_every", 2.5, "integer"),
         ("task.paper_command_prob", 1.5, "[0, 1]"),
-        ("task.tracking_sigma_sq", 0.0, "> 0"),
-        ("task.tracking_kernel", "huber", "'linear', 'gaussian'"),
-        ("task.tracking_combine", "sum", "'mean', 'product'"),
+        ("task.tracking_sigma_sq", 0.25, "unknown config key 'task.tracking_sigma_sq'"),
+        ("task.tracking_kernel", "gaussian", "unknown config key 'task.tracking_kernel'"),
+        ("task.tracking_combine", "product", "unknown config key 'task.tracking_combine'"),
         ("ppo.critic_learning_rate", -1e-3, ">= 0"),
         ("train.critic_warmup_updates", -1, ">= 0"),
         ("task.tracking_floor", [0.5, 0.0], "both > 0"),

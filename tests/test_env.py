@@ -580,7 +580,7 @@ def test_omni_command_is_redrawn_in_the_step_and_rewarded(omni_env):
         v, w = _quat2mat(q[3:7]).T @ qd[:3], qd[3:6]
         c = before.astype(np.float64)
         r_vel = (max(1 - math.hypot(v[0] - c[0], v[1] - c[1]) / max(math.hypot(c[0], c[1]), floor_v), 0)
-                 + max(1 - abs(w[2] - c[2]) / max(abs(c[2]), floor_w), 0)) / 2  # tracking_combine = "mean"
+                 + max(1 - abs(w[2] - c[2]) / max(abs(c[2]), floor_w), 0)) / 2  # the two kernels averaged
         assert float(new.metrics["reward/velocity"]) == pytest.approx(cfg.reward.velocity * r_vel,
                                                                     rel=1e-3, abs=1e-6)
         assert float(new.metrics["reward/transverse_rotation"]) == pytest.approx(

@@ -4,7 +4,6 @@ paper's formula (section 4, with docs/DESIGN.md's readings), recomputed in plain
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
@@ -61,13 +60,10 @@ def inputs_for(task, seed: int, **kw) -> dict[str, np.ndarray]:
 def omni_velocity_term(task, vx, vy, wz, c) -> np.ndarray:
     """The omni velocity term from its definition (configs/omni.toml), float64, batched."""
     planar, yaw = np.hypot(vx - c[:, 0], vy - c[:, 1]), np.abs(wz - c[:, 2])
-    if task.tracking_kernel == "gaussian":
-        k_xy, k_z = np.exp(-(planar**2) / task.tracking_sigma_sq), np.exp(-(yaw**2) / task.tracking_sigma_sq)
-    else:
-        floor_v, floor_w = task.tracking_floor
-        k_xy = np.maximum(1 - planar / np.maximum(np.hypot(c[:, 0], c[:, 1]), floor_v), 0)
-        k_z = np.maximum(1 - yaw / np.maximum(np.abs(c[:, 2]), floor_w), 0)
-    return k_xy * k_z if task.tracking_combine == "product" else (k_xy + k_z) / 2
+    floor_v, floor_w = task.tracking_floor
+    k_xy = np.maximum(1 - planar / np.maximum(np.hypot(c[:, 0], c[:, 1]), floor_v), 0)
+    k_z = np.maximum(1 - yaw / np.maximum(np.abs(c[:, 2]), floor_w), 0)
+    return (k_xy + k_z) / 2
 
 
 def paper_terms(x: dict[str, np.ndarray], task) -> dict[str, np.ndarray]:
@@ -140,13 +136,6 @@ def test_terms_match_paper(task_name):
         assert want["velocity"].max() > 0.5 and want["velocity"].min() < 1e-3
 
 
-@pytest.mark.parametrize("kernel, combine", [("gaussian", "product"), ("gaussian", "mean"), ("linear", "product")])
-def test_omni_velocity_variants_match_definition(kernel, combine):
-    task = load_config("omni", {"task.tracking_kernel": kernel, "task.tracking_combine": combine}).task
-    x = inputs_for(task, seed=11)
-    assert_close(batched_terms(x, task)["velocity"], paper_terms(x, task)["velocity"], "velocity")
-
-
 @pytest.mark.parametrize("kind, direction", [("linear", 1.0), ("linear", -1.0), ("speed", 1.0),
                                              ("turn", 1.0), ("turn", -1.0)])
 def test_velocity_term_hand_values(kind, direction):
@@ -186,44 +175,17 @@ def test_transverse_is_the_unwanted_motion():
 def test_omni_linear_velocity_term_hand_values():
     """The default: (max(1 - |dv_xy| / max(|c_xy|, 0.5), 0) + max(1 - |dW_z| / max(|c_z|, 1), 0)) / 2."""
     task = load_config("omni").task
-    assert (task.tracking_kernel, task.tracking_combine, task.tracking_floor) == ("linear", "mean", (0.5, 1.0))
+    assert task.tracking_floor == (0.5, 1.0)
     r = lambda lin, ang, c: float(tasks.velocity_reward(task, jnp.array(lin), jnp.array(ang), jnp.array(c)))
     assert r([0.8, 0.0, 0.3], [0.5, -0.5, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(1.0, abs=1e-5)
     assert r([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(0.5, abs=1e-5)  # yaw tracks
     assert r([0.4, 0.0, 0.0], [0.0, 0.0, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(0.75, rel=1e-5)
     assert r([1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]) == pytest.approx(0.0, abs=1e-5)  # off both
     assert r([1.0, 0.0, 0.0], [0.0, 0.0, 0.5], [0.0, 0.0, 1.0]) == pytest.approx(0.25, rel=1e-4)  # turning pays
-
-
-def test_omni_linear_product_velocity_term_hand_values():
-    """max(1 - |dv_xy| / max(|c_xy|, 0.5), 0) * max(1 - |dW_z| / max(|c_z|, 1), 0) at hand-picked points."""
-    task = load_config("omni", {"task.tracking_combine": "product"}).task
-    r = lambda lin, ang, c: float(tasks.velocity_reward(task, jnp.array(lin), jnp.array(ang), jnp.array(c)))
-    assert r([0.8, 0.0, 0.3], [0.5, -0.5, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(1.0, abs=1e-5)  # V_z, W_x, W_y ignored
-    assert r([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(0.0, abs=1e-6)  # standing: 0
-    for vx in (0.2, 0.4, 0.6):  # straight ahead below the target: the paper's V_x / V^
-        assert r([vx, 0.0, 0.0], [0.0, 0.0, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(vx / 0.8, rel=1e-5)
-    assert r([1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(0.75, rel=1e-5)  # overshoot
-    assert r([0.3, 0.4, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == pytest.approx(0.0, abs=1e-5)  # |dv| = 0.5 = floor
-    assert r([0.3, 0.4, 0.0], [0.0, 0.0, 0.0], [0.4, 0.0, 0.0]) == pytest.approx(1 - math.hypot(0.1, 0.4) / 0.5, rel=1e-5)
-    assert r([0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == pytest.approx(0.8, rel=1e-5)  # floor 0.5 m/s
-    assert r([0.0, 0.0, 0.0], [0.0, 0.0, -0.5], [0.0, 0.0, -1.0]) == pytest.approx(0.5, rel=1e-5)  # turn_cw at half
-    assert r([0.0, 0.1, 0.0], [0.0, 0.0, 0.5], [0.0, 0.0, 0.0]) == pytest.approx(0.8 * 0.5, rel=1e-5)  # floors
-    assert r([0.0, 0.0, 0.0], [0.0, 0.0, 2.5], [0.0, 0.0, 1.2]) == pytest.approx(0.0, abs=1e-6)  # clipped at 0
+    assert r([0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == pytest.approx((0.8 + 1.0) / 2, rel=1e-5)  # floor 0.5 m/s
+    assert r([0.0, 0.0, 0.0], [0.0, 0.0, 2.5], [0.0, 0.0, 1.2]) == pytest.approx(0.5, rel=1e-5)  # yaw clipped at 0
     grad = jax.grad(lambda v: tasks.velocity_reward(task, v, jnp.zeros(3), jnp.array([0.8, 0.0, 0.0])))
     assert np.all(np.isfinite(np.asarray(grad(jnp.array([0.8, 0.0, 0.0])))))  # finite at zero error
-
-
-def test_omni_gaussian_velocity_term_hand_values():
-    """exp(-|v_xy - c_xy|^2 / s2) * exp(-(W_z - c_z)^2 / s2), s2 = 0.25, at hand-picked points."""
-    task = load_config("omni", {"task.tracking_kernel": "gaussian", "task.tracking_combine": "product"}).task
-    assert task.tracking_sigma_sq == 0.25
-    r = lambda lin, ang, c: float(tasks.velocity_reward(task, jnp.array(lin), jnp.array(ang), jnp.array(c)))
-    assert r([0.8, 0.0, 0.3], [0.5, -0.5, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(1.0)  # V_z, W_x, W_y ignored
-    assert r([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.8, 0.0, 0.0]) == pytest.approx(0.0773, abs=1e-4)  # standing
-    assert r([0.3, 0.4, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == pytest.approx(np.exp(-1.0))  # |dv| = 0.5
-    assert r([0.0, 0.0, 0.0], [0.0, 0.0, 1.5], [0.0, 0.0, 1.0]) == pytest.approx(np.exp(-1.0))  # dW = 0.5
-    assert r([0.3, 0.4, 0.0], [0.0, 0.0, 1.5], [0.0, 0.0, 1.0]) == pytest.approx(np.exp(-2.0))
 
 
 def test_tracked_velocity_sign():

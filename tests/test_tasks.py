@@ -107,8 +107,3 @@ def test_omni_draws_at_the_mixture_ends():
     only_paper = draws(dataclasses.replace(task, paper_command_prob=1.0), n=2000)
     assert np.all(np.sum(only_paper == 0.0, axis=1) == 2)
 
-
-def test_paper_tasks_come_from_their_config_files():
-    assert [t.name for t in tasks.paper_tasks()] == ["forward", "forward_speed", "backward", "turn_cw", "turn_ccw"]
-    for task in tasks.paper_tasks():
-        assert task == load_config(task.name).task
