@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import datetime
 import json
 import sys
 import time
@@ -34,13 +33,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import __version__, checkpoint, host, runfiles
+from a1_brax import __version__, checkpoint, runfiles
 from a1_brax.cli_errors import ArgumentParser, cli, short_reason
-from a1_brax.config import Config, ConfigError, available_tasks, load_config, with_overrides
-from a1_brax.logger import MetricsLogger, check_metrics, truncate_metrics
-from a1_brax.train import (
-    TrainingState, Trainer, add_run_arguments, check_new_run, end_line, make_train, parse_overrides,
-    restore_for_resume, run_in_chunks, writing_run)
+from a1_brax.config import Config, ConfigError, available_tasks, load_config, parse_overrides, with_overrides
+from a1_brax.logger import MetricsLogger
+from a1_brax.runs import (
+    add_run_arguments, check_run, end_line, new_run_dir, record_start, restore_for_resume, run_in_chunks,
+    start_line, writing_run)
+from a1_brax.trainer import Trainer, TrainingState, make_train
 
 LANES_FILE = "lanes.json"
 
@@ -148,8 +148,9 @@ def restore_lanes(lanes: list[Lane], run_dir: Path, fresh: TrainingState) -> Tra
     return stack_states(restored)
 
 
-def _progress_line(update: int, total: int, rate: float, lanes: list[Lane], metrics: dict) -> str:
-    parts = [f"[{update:>5}/{total}] {rate / 1e3:6.1f}k steps/s ({len(lanes)} lanes)"]
+def _fields(lanes: list[Lane], metrics: dict) -> str:
+    """A batch's progress fields: each lane's at the chunk's last update (metrics (L, n))."""
+    parts = [f"{len(lanes)} lanes"]
     for i, lane in enumerate(lanes):
         last = lambda key: float(metrics[key][i][-1])
         parts.append(f"{lane.name}: len {last('episode/length'):6.0f} ret {last('episode/return'):7.1f} "
@@ -169,16 +170,14 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
     start = time.time()
     run_dir = Path(run_dir)
     for lane in lanes:
-        check_new_run(run_dir / lane.name, resume)
-        if resume:
-            check_metrics(run_dir / lane.name)  # a bad line named before anything is built or changed
+        check_run(run_dir / lane.name, resume)
     trainer, task_index = make_batch_trainer(lanes)
     with _writing_lanes(run_dir, lanes, resume):
         states = init_lanes(trainer, lanes, task_index)
         managers = [checkpoint.CheckpointManager(run_dir / lane.name, keep=lane.cfg.train.keep_checkpoints,
                                                  resume_dir=run_dir) for lane in lanes]
         restore = resume and any(manager.latest_step() is not None for manager in managers)
-        if resume and not restore and not quiet:  # as train.has_checkpoint
+        if resume and not restore and not quiet:  # as runs.has_checkpoint
             print(f"{run_dir} has no checkpoint yet (stopped before its first): starting its lanes again "
                   f"from update 0 with their {checkpoint.CONFIG_FILE}", flush=True)
         if restore:
@@ -194,13 +193,10 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
             for lane in lanes:
                 checkpoint.write_config(run_dir / lane.name, lane.cfg)
         for lane in lanes:
-            if resume:
-                truncate_metrics(run_dir / lane.name, int(states.update[0]))
-            host.record(run_dir / lane.name, int(states.update[0]))
+            record_start(run_dir / lane.name, int(states.update[0]), resume)
 
-        total = lanes[0].cfg.train.num_updates
-        steps_per_update = lanes[0].cfg.env.num_worlds * lanes[0].cfg.train.rollout_steps
-        loggers = [MetricsLogger(run_dir / lane.name, steps_per_update) for lane in lanes]
+        cfg = lanes[0].cfg
+        loggers = [MetricsLogger(run_dir / lane.name, cfg.steps_per_update) for lane in lanes]
 
         def log(first_update, metrics, **times):  # metrics (L, n): each lane's to its own run
             for i, logger in enumerate(loggers):
@@ -221,13 +217,13 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
                         f"checkpoints kept; fix that, then continue each lane alone (python -m a1_brax.train "
                         f"--resume {run_dir}/<lane>)") from err
 
-        progress = None if quiet else (lambda update, elapsed, rate, metrics: _progress_line(
-            update, total, rate * len(lanes) * steps_per_update, lanes, metrics))
         run_chunk = jax.jit(lambda s, n: jax.vmap(lambda ts: trainer.run(ts, n))(s),
                             static_argnums=1, donate_argnums=0)
         left = max(time_limit - (time.time() - start), 1e-3) if time_limit > 0 else 0.0  # setup counts
         try:
-            return run_in_chunks(lanes[0].cfg, run_chunk, states, total, save, log, progress, left)
+            return run_in_chunks(cfg, run_chunk, states, cfg.train.num_updates, save, log,
+                                 None if quiet else lambda metrics: _fields(lanes, metrics), left,
+                                 steps_per_update=len(lanes) * cfg.steps_per_update)
         finally:
             for logger in loggers:
                 logger.close()
@@ -236,7 +232,7 @@ def run_batch(lanes: list[Lane], run_dir: Path, resume: bool = False, time_limit
 @contextlib.contextmanager
 def _writing_lanes(run_dir: Path, lanes: list[Lane], resume: bool):
     """The block run with the batch's directory and every lane's (a run of its own) locked
-    (`train.writing_run`)."""
+    (`runs.writing_run`)."""
     with contextlib.ExitStack() as locks:
         locks.enter_context(runfiles.RunLock(run_dir))
         for lane in lanes:
@@ -279,12 +275,10 @@ def main(argv: list[str] | None = None) -> int:
         run_dir, lanes = args.resume, read_lanes(args.resume, overrides)
     else:
         lanes = lane_configs(args.tasks or ["forward"], args.seeds or [0], overrides, args.profile)
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        run_dir = args.run_dir or Path("runs") / f"batch-{stamp}"
+        run_dir = args.run_dir or new_run_dir("batch")
     cfg = lanes[0].cfg
-    print(f"run dir {run_dir} | lanes {', '.join(lane.name for lane in lanes)} | {cfg.env.num_worlds} "
-          f"worlds x {cfg.train.rollout_steps} steps x {cfg.train.num_updates} updates each | "
-          f"{jax.devices()[0]}", flush=True)
+    print(start_line(run_dir, f"lanes {', '.join(lane.name for lane in lanes)}", cfg, cfg.train.num_updates,
+                     "updates each"), flush=True)
     states = run_batch(lanes, Path(run_dir), resume=args.resume is not None, time_limit=args.time_limit)
     print(end_line(int(states.update[0]), cfg.train.num_updates, run_dir), flush=True)
     return 0

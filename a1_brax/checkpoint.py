@@ -20,7 +20,6 @@ docs/RUNS.md says what survives which fault.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import math
 import shutil
@@ -151,12 +150,15 @@ class CheckpointManager:
     def latest_step(self) -> int | None:
         return self._manager.latest_step()
 
+    def all_steps(self) -> list[int]:
+        return sorted(self._manager.all_steps())
+
     def restore_latest(self, template):
         """The latest training state that restores into `template`'s structure (a fresh init).
         Newer checkpoints that do not restore (corrupt: a disk fault) are moved aside, with a
         warning, once an older one has; UnusableCheckpoints when none restores (corrupt, or
         `template` is another config's or version's), with nothing moved."""
-        steps = sorted(self._manager.all_steps(), reverse=True)
+        steps = self.all_steps()[::-1]
         if not steps:
             raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
         unusable = []
@@ -188,33 +190,24 @@ class CheckpointManager:
             self._manager.reload()
 
     def restore_step(self, step: int, template):
-        """The training state of checkpoint `step` in `template`'s structure. The `UNSAVED`
-        leaves come from the template, whether or not the checkpoint holds them (early batches'
-        checkpoints, saved before the index was left out, do)."""
-        first_error = None
-        for item in (_to_savable(template), _to_savable(template, keep_unsaved=True)):
-            try:
-                with quiet_library_logs():
-                    saved = self._manager.restore(step, args=ocp.args.StandardRestore(item))
-            except Exception as err:  # a structure mismatch: try the other layout
-                first_error = first_error or err  # the current layout's error says what is wrong
-                continue
-            return _from_savable(template, {k: v for k, v in saved.items() if k not in UNSAVED})
-        raise first_error
+        """The training state of checkpoint `step` in `template`'s structure, the `UNSAVED`
+        leaves taken from the template."""
+        with quiet_library_logs():
+            saved = self._manager.restore(step, args=ocp.args.StandardRestore(_to_savable(template)))
+        return _from_savable(template, saved)
 
 
 # Leaves a checkpoint does not hold: a world's task index (`info["task"]`) is the run's own (0)
-# or, in a batch, its lane's, which the restore sets (batch.restore_lanes); leaving it out keeps
-# the checkpoints of runs from before it existed restorable.
+# or, in a batch, its lane's, which the restore sets (batch.restore_lanes).
 UNSAVED = (".env_state.info['task']",)
 
 
-def _to_savable(tree, keep_unsaved: bool = False) -> dict[str, Any]:
+def _to_savable(tree) -> dict[str, Any]:
     """The non-empty leaves of a pytree keyed by their path (orbax refuses empty arrays), but
-    `UNSAVED` (unless `keep_unsaved`); a restore takes those from the template."""
+    `UNSAVED`; a restore takes those from the template."""
     leaves = jax.tree_util.tree_leaves_with_path(tree)
     return {key: leaf for path, leaf in leaves if math.prod(jnp.shape(leaf)) > 0
-            and ((key := jax.tree_util.keystr(path)) not in UNSAVED or keep_unsaved)}
+            and (key := jax.tree_util.keystr(path)) not in UNSAVED}
 
 
 def saved_layout(tree) -> dict[str, tuple]:
@@ -267,31 +260,3 @@ def load_policy(path: Path) -> tuple[Config, dict, nets.Normalizer, int]:
 
 def snapshot_path(run_dir: Path, step: int) -> Path:
     return Path(run_dir) / SNAPSHOT_DIR / f"{step:06d}.msgpack"
-
-
-def policy_from_checkpoint(run_dir: Path, step: int) -> tuple[Config, dict, nets.Normalizer, int]:
-    """Like `load_policy`, for update `step` of a run: its policy snapshot, or else its full
-    training checkpoint."""
-    from a1_brax.train import make_train  # the training state's structure comes from the trainer
-
-    if snapshot_path(run_dir, step).is_file():
-        return load_policy(snapshot_path(run_dir, step))
-    cfg = read_config(run_dir)
-    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, devices=1))  # any machine
-    manager = CheckpointManager(run_dir)
-    steps = list(manager._manager.all_steps())
-    if step not in steps:
-        snapshots = sorted(int(f.stem) for f in (Path(run_dir) / SNAPSHOT_DIR).glob("*.msgpack"))
-        raise CheckpointError(f"{run_dir} has no checkpoint of update {step} (checkpoints: "
-                              f"{sorted(steps)}, policy snapshots: {snapshots})")
-    template = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
-    try:
-        ts = manager.restore_step(step, template)
-    except Exception as err:
-        raise CheckpointError(
-            f"checkpoint {step} in {run_dir} is unusable ({short_reason(err)}): it is corrupt, or of "
-            f"another version; evaluate another update (--step one of {sorted(steps)}), or the latest "
-            "policy without --step") from err
-    params = {"actor": jax.device_get(ts.params["actor"]), "log_std": np.asarray(ts.params["log_std"])}
-    normalizer = nets.Normalizer(mean=np.asarray(ts.normalizer.mean), std=np.asarray(ts.normalizer.std))
-    return cfg, params, normalizer, step

@@ -123,7 +123,6 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
     return cls(**kwargs)
 
 
-
 def _profile_layers(profile: str, seen: tuple[str, ...] = ()) -> list[dict[str, Any]]:
     """`configs/profiles/<profile>.toml` and the profiles it extends (`extends = "<name>"`),
     the furthest first: each layer goes over the one before."""

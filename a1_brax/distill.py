@@ -35,15 +35,15 @@ import optax
 from brax.envs.base import State
 from flax import struct
 
-from a1_brax import __version__, checkpoint, host, resources, tasks
+from a1_brax import __version__, checkpoint, resources, tasks
 from a1_brax import networks as nets
 from a1_brax.cli_errors import ArgumentParser, cli
-from a1_brax.config import Config, ConfigError, TaskConfig
+from a1_brax.config import Config, ConfigError, TaskConfig, check_minibatches
 from a1_brax.env import A1Env, make_env
-from a1_brax.logger import MetricsLogger, check_metrics, truncate_metrics
-from a1_brax.train import (
-    add_run_arguments, check_new_run, config_and_run_dir, end_line, has_checkpoint, last_values,
-    restore_for_resume, run_in_chunks, writing_run)
+from a1_brax.logger import MetricsLogger
+from a1_brax.runs import (
+    add_run_arguments, check_run, config_and_run_dir, end_line, last_values, record_start, resumed_state,
+    run_in_chunks, start_line, writing_run)
 
 BASE_OBS = 49  # the observation every task shares; the command's entries follow it
 # What teacher and student must agree on for one's actions to mean the same to the other.
@@ -162,7 +162,7 @@ def teacher_probability(iteration: jax.Array, teacher_iterations: int) -> jax.Ar
 @dataclasses.dataclass(frozen=True)
 class Distiller:
     """The student's env, networks and optimiser and the teachers; `init`, `update`, `run` are
-    pure (jit them), as `train.Trainer`'s are."""
+    pure (jit them), as `trainer.Trainer`'s are."""
 
     cfg: Config
     env: A1Env
@@ -253,55 +253,40 @@ class Distiller:
 def make_distiller(cfg: Config) -> Distiller:
     if cfg.task.kind != "omni":
         raise ConfigError(f"distillation trains an omni student: task.kind must be 'omni', got {cfg.task.kind!r}")
-    d = cfg.distill
-    batch = cfg.env.num_worlds * cfg.train.rollout_steps
-    if batch % d.num_minibatches:
-        raise ConfigError(f"config key 'distill.num_minibatches' ({d.num_minibatches}) must divide "
-                          f"num_worlds * rollout_steps ({batch})")
+    check_minibatches(cfg, "distill.num_minibatches")
     teachers = load_teachers(cfg)  # before the env: a bad teacher is named at once
-    optimizer = optax.chain(optax.clip_by_global_norm(cfg.ppo.max_grad_norm), optax.adam(d.learning_rate))
+    optimizer = optax.chain(optax.clip_by_global_norm(cfg.ppo.max_grad_norm), optax.adam(cfg.distill.learning_rate))
     return Distiller(cfg=cfg, env=make_env(cfg), teachers=teachers,
                      networks=nets.make_networks(12, cfg.ppo), optimizer=optimizer)
 
 
 def run_distillation(cfg: Config, run_dir: Path, resume: bool = False, quiet: bool = False) -> DistillState:
     """Distils into `run_dir` (a training run's layout), resuming from its latest checkpoint (a
-    run without one starts again from iteration 0, as `train.has_checkpoint` says)."""
+    run without one starts again from iteration 0, as `runs.has_checkpoint` says)."""
     run_dir = Path(run_dir)
-    check_new_run(run_dir, resume)
-    if resume:
-        check_metrics(run_dir)  # a bad line named before anything is built or changed
+    check_run(run_dir, resume)
     distiller = make_distiller(cfg)
     with writing_run(run_dir, resume):
         manager = checkpoint.CheckpointManager(run_dir, keep=cfg.train.keep_checkpoints)
-        restore = has_checkpoint(manager, run_dir, resume, quiet)
         ds = jax.jit(distiller.init)(jax.random.PRNGKey(cfg.train.seed))
-        if restore:
-            ds = restore_for_resume(manager, ds, run_dir, cfg, state_of=lambda c: jax.eval_shape(
-                make_distiller(c).init, jax.random.PRNGKey(0)))
-            if cfg != checkpoint.read_config(run_dir):
-                checkpoint.write_config(run_dir, cfg)  # the --set values: a later --resume keeps them
-            if not quiet:
-                print(f"resumed {run_dir} at iteration {int(ds.update)}", flush=True)
-        else:
+        restored = resumed_state(manager, run_dir, cfg, ds, resume, quiet, what="iteration", state_of=lambda c:
+                                 jax.eval_shape(make_distiller(c).init, jax.random.PRNGKey(0)))
+        if restored is None:
             checkpoint.write_config(run_dir, cfg)
-        if resume:  # the iterations logged after the checkpoint are run, and logged, again
-            truncate_metrics(run_dir, int(ds.update))
-        host.record(run_dir, int(ds.update))
-        total = cfg.distill.iterations
+        ds = ds if restored is None else restored
+        record_start(run_dir, int(ds.update), resume)
 
-        def progress_line(update, elapsed, rate, metrics):
+        def fields(metrics):
             m = last_values(metrics)
-            return (f"[{update:5d}/{total}] {elapsed:7.1f} s | loss {m['distill/loss']:.4f}"
-                    f" | beta {m['distill/teacher_probability']:.2f} | len {m['episode/length']:6.1f}"
-                    f" | fall {m['episode/fall_rate']:.2f} | err vx {m['velocity/error_vx']:.2f}"
-                    f" wz {m['velocity/error_wz']:.2f}")
+            return (f"loss {m['distill/loss']:.4f} | beta {m['distill/teacher_probability']:.2f} | "
+                    f"len {m['episode/length']:6.1f} | fall {m['episode/fall_rate']:.2f} | "
+                    f"err vx {m['velocity/error_vx']:.2f} wz {m['velocity/error_wz']:.2f}")
 
         run_chunk = jax.jit(distiller.run, static_argnums=1, donate_argnums=0)
-        logger = MetricsLogger(run_dir, cfg.env.num_worlds * cfg.train.rollout_steps)
+        logger = MetricsLogger(run_dir, cfg.steps_per_update)
         try:
-            return run_in_chunks(cfg, run_chunk, ds, total, save=lambda state: manager.save(state, cfg),
-                                 log=logger.log_chunk, progress=None if quiet else progress_line)
+            return run_in_chunks(cfg, run_chunk, ds, cfg.distill.iterations, save=lambda state: manager.save(state, cfg),
+                                 log=logger.log_chunk, progress=None if quiet else fields)
         finally:
             logger.close()
 
@@ -313,8 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
     cfg, run_dir = config_and_run_dir(args, "omni", "omni-distill")
-    print(f"run dir {run_dir} | {len(cfg.distill.teachers)} teachers | {cfg.env.num_worlds} worlds x "
-          f"{cfg.train.rollout_steps} steps x {cfg.distill.iterations} iterations | {jax.devices()[0]}",
+    print(start_line(run_dir, f"{len(cfg.distill.teachers)} teachers", cfg, cfg.distill.iterations, "iterations"),
           flush=True)
     ds = run_distillation(cfg, run_dir, resume=args.resume is not None)
     print(end_line(int(ds.update), cfg.distill.iterations, run_dir), flush=True)

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, runfiles, symmetry, tasks
+from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, runfiles, runs, symmetry, tasks
 from a1_brax.cli_errors import ArgumentParser, cli, path_argument, policy_argument
 from a1_brax.config import (ROBOTS, Config, ConfigError, available_tasks, load_config, as_scored,
                             with_overrides)
@@ -67,7 +67,7 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
     if step is None:
         cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
     else:
-        cfg, params, normalizer, update = checkpoint.policy_from_checkpoint(checkpoint_path, step)
+        cfg, params, normalizer, update = runs.policy_from_checkpoint(checkpoint_path, step)
     own = symmetry.mirror_task(cfg.task) if mirror else cfg.task
     if task is not None and task != own.name:
         if cfg.task.kind != "omni":
@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
                         "(turn_cw <-> turn_ccw; the others on their own)")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    from a1_brax.train import parse_overrides
+    from a1_brax.config import parse_overrides
 
     if args.task is not None and args.task not in available_tasks():
         raise ConfigError(f"unknown task '{args.task}'; valid tasks: {', '.join(available_tasks())}")

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from a1_brax import networks as nets
-from a1_brax.config import PPOConfig
+from a1_brax.schema import PPOConfig
 
 
 def compute_gae(
@@ -46,7 +46,7 @@ def compute_gae(
 
 
 @struct.dataclass
-class Batch:
+class Samples:
     """PPO samples, leading axis B (or T, N before flattening)."""
 
     obs: jax.Array  # (B, obs) raw observations
@@ -69,7 +69,7 @@ def compute_ppo_loss(
     old_log_std: jax.Array,
     networks: nets.Networks,
     normalizer: nets.Normalizer,
-    batch: Batch,
+    batch: Samples,
     cfg: PPOConfig,
     advantage_stats: tuple[jax.Array, jax.Array] | None = None,
 ) -> tuple[jax.Array, dict]:

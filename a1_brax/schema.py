@@ -243,7 +243,6 @@ class Config:
         return self.env.num_worlds * self.train.rollout_steps
 
 
-
 ROBOTS = ("a1", "menagerie_a1")
 PAPER_TASKS = ("forward", "forward_speed", "backward", "turn_cw", "turn_ccw")
 TASKS = PAPER_TASKS + ("omni",)

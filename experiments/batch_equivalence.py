@@ -16,8 +16,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from a1_brax import batch, train
+from a1_brax import batch
 from a1_brax.config import load_config
+from a1_brax.trainer import make_train
 
 SMALL = {
     "env.num_worlds": 16, "train.rollout_steps": 16, "train.num_updates": 3,
@@ -49,7 +50,7 @@ def main() -> None:
     result = {"device": str(jax.devices()[0]), "jax": jax.__version__, "config": overrides,
               "batch_seconds": round(time.time() - t0, 1), "lanes": {}}
     for i, lane in enumerate(lanes):
-        alone = train.make_train(load_config(lane.cfg.task.name, overrides))
+        alone = make_train(load_config(lane.cfg.task.name, overrides))
         ts, m = jax.device_get(jax.jit(lambda key: alone.run(alone.init(key), args.updates))(jax.random.PRNGKey(0)))
         mine = batch.lane_state(states, i)
         result["lanes"][lane.name] = {

@@ -14,7 +14,7 @@ in the results and the other sections still run):
    the timed second call.
 2. `ours`: env steps/s of `Trainer.run(ts, --updates)` (jitted, static n, state donated, AOT
    compiled so the compile time is separate), `train.rollout_steps = --rollout-steps` (32).
-   Then `Trainer._rollout`, the advantages/batch and `Trainer._learn` jitted and timed alone:
+   Then `Trainer.rollout`, `Trainer.samples` (advantages) and `Trainer.learn` jitted and timed alone:
    the rollout/update split (XLA fuses them inside `run`, so the parts need not add up exactly).
    `time_to_first_update_s` = make_train + init + compile + first call of `run`.
 3. `brax`: `brax.training.agents.ppo.train.train` driving our env (one device, wrap_env=False,
@@ -33,7 +33,7 @@ Writes `<out-dir>/bench-<card>-<YYYY-MM-DD>[-k].json` and `.md` after every sect
 cut short keeps what it measured; the Markdown table is printed last. `--max-seconds` (default
 540, to fit a 10-minute command) skips the sections and world counts left once exceeded; a
 section that has started is not interrupted. Every section compiles for its own N (the env
-step, `run`, `_rollout`, `_learn`, brax's epoch), so on a GPU split the default world list over
+step, `run`, `rollout`, `learn`, brax's epoch), so on a GPU split the default world list over
 several calls (`--worlds 100 1024 4096`, then `--worlds 8192 16384`), or pass `--no-split`;
 `--sections raw ours` / `--skip-brax` choose sections; `--compile-cache DIR` turns on JAX's
 persistent compilation cache (compile times of a rerun are then cache loads).
@@ -60,11 +60,10 @@ import jax
 import jax.numpy as jnp
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 from a1_brax import load_config, make_env  # noqa: E402
-from a1_brax.train import make_train, parse_overrides  # noqa: E402
+from a1_brax.config import parse_overrides  # noqa: E402
+from a1_brax.trainer import make_train  # noqa: E402
 
 SECTIONS = ("raw", "ours", "brax")
 
@@ -208,7 +207,7 @@ def measure_raw(args, num_worlds: int) -> dict:
 
 
 # --- 2. our trainer ----------------------------------------------------------------------
-def _timed(fn, *a, repeats: int = 1):
+def timed(fn, *a, repeats: int = 1):
     """(first call incl. compile, mean of `repeats` further calls, last output), seconds."""
     t0 = time.perf_counter()
     out = block(fn(*a))
@@ -261,16 +260,16 @@ def measure_ours(args, num_worlds: int) -> dict:
         return out
     try:
         rng = jax.random.PRNGKey(7)
-        roll = jax.jit(trainer._rollout)
-        c, r, (env_state, rollout, _) = _timed(roll, ts, rng, repeats=args.repeats)
+        roll = jax.jit(trainer.rollout)
+        c, r, (env_state, rollout, _) = timed(roll, ts, rng, repeats=args.repeats)
         split.update(rollout_compile_plus_first_s=round(c, 2), rollout_s=round(r, 4),
                      rollout_steps_per_s=round(steps_per_update / r, 1))
-        adv = jax.jit(trainer._batch)
-        c, a, batch = _timed(adv, ts, env_state, rollout, repeats=args.repeats)
+        adv = jax.jit(trainer.samples)
+        c, a, batch = timed(adv, ts, env_state, rollout, repeats=args.repeats)
         split.update(advantages_compile_plus_first_s=round(c, 2), advantages_s=round(a, 4))
         del rollout, env_state
-        learn = jax.jit(trainer._learn)
-        c, l, _ = _timed(learn, ts, batch, rng, repeats=args.repeats)
+        learn = jax.jit(trainer.learn)
+        c, l, _ = timed(learn, ts, batch, rng, repeats=args.repeats)
         split.update(learn_compile_plus_first_s=round(c, 2), learn_s=round(l, 4))
         parts = r + a + l
         split.update(parts_s=round(parts, 4), rollout_fraction=round(r / parts, 3),
@@ -452,7 +451,7 @@ def markdown(result: dict) -> str:
             elif sec.get("split_error"):
                 notes.append(f"- {row['worlds']} worlds, ours split: **error** `{sec['split_error'][:300]}`")
     lines += ["", "raw: vmap(env.step) in lax.scan, random actions; ours: Trainer.run, "
-              "env steps/s after compile; rollout/learn: _rollout and _learn jitted alone "
+              "env steps/s after compile; rollout/learn: rollout and learn jitted alone "
               "(per update); brax: brax PPO's training/sps of its second epoch (the first "
               "includes compile); compile: ours AOT compile of run, brax first-epoch time "
               "minus a steady epoch; peak: running peak of the process (null on CPU)."]
@@ -490,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="brax: keep make_ppo_networks' tanh-normal, scalar std (default: "
                         "normal with a log std at exp(ppo.init_log_std), like ours)")
     p.add_argument("--no-split", action="store_true",
-                   help="ours: skip timing _rollout / _learn alone (saves their compiles)")
+                   help="ours: skip timing rollout / learn alone (saves their compiles)")
     p.add_argument("--compile-cache", type=Path, default=None, metavar="DIR",
                    help="JAX persistent compilation cache (a rerun then reports cached compile times)")
     p.add_argument("--max-seconds", type=float, default=540.0,

@@ -43,14 +43,11 @@ from pathlib import Path
 import jax
 
 ROOT = Path(__file__).resolve().parent.parent
-for path in (ROOT, ROOT / "experiments"):
-    if str(path) not in sys.path:
-        sys.path.insert(0, str(path))
 
-import bench  # noqa: E402  (experiments/bench.py: the timed sections and the helpers)
+import bench  # noqa: E402  (experiments/bench.py, beside this script: the timed sections and the helpers)
 from a1_brax import backend, load_config  # noqa: E402
 from a1_brax.robot import load_mj_model  # noqa: E402
-from a1_brax.train import parse_overrides  # noqa: E402
+from a1_brax.config import parse_overrides  # noqa: E402
 
 DEFAULT_PLAN = ("raw:100", "paper", "raw:4096", "fast", "raw:16384", "raw:1024")
 TRAINER_ITEMS = {"paper": None, "fast": "fast"}  # plan item: its profile

@@ -1,4 +1,4 @@
-"""The margin of tests/test_train.py's learning test over seeds: how far the mean forward
+"""The margin of tests/test_trainer.py's learning test over seeds: how far the mean forward
 velocity of its tiny run rises, per seed, at several update counts.
 
     python experiments/learning_test_margin.py --seeds 0 1 2 --updates 30
@@ -22,7 +22,7 @@ os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from a1_brax import train  # noqa: E402
+from a1_brax import trainer  # noqa: E402
 from a1_brax.config import load_config  # noqa: E402
 
 
@@ -37,7 +37,7 @@ def main() -> None:
         "curriculum.schedule": "constant", "curriculum.constant": 0.0,
     })
     start = time.perf_counter()
-    run = jax.jit(train.make_train(cfg).train).lower(jax.random.PRNGKey(0)).compile()
+    run = jax.jit(trainer.make_train(cfg).train).lower(jax.random.PRNGKey(0)).compile()
     print(f"compile {time.perf_counter() - start:.1f} s; {jax.devices()[0].device_kind}", flush=True)
     for seed in args.seeds:
         start = time.perf_counter()

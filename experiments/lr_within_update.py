@@ -5,7 +5,7 @@ rate its steps used. This replays one update of a saved run, step by step.
     python experiments/lr_within_update.py RUN_DIR [--step N] [--variant "ppo.kl_target=0.02" ...] [--out FILE.md]
 
 It restores RUN_DIR's checkpoint (the latest, or `--step`), rolls out one update at the run's
-k_c, and runs the PPO epochs (`Trainer._epochs`) on that one batch: once with the run's config,
+k_c, and runs the PPO epochs (`Trainer.epochs`) on that one batch: once with the run's config,
 then once for each `--variant` (comma-separated `key=value` overrides of that config, e.g.
 `ppo.num_epochs=2,ppo.kl_target=0.02`, or `ppo.adam_moments=reset`: from zeroed Adam moments;
 ones that keep the parameter and optimiser shapes).
@@ -27,9 +27,8 @@ import numpy as np
 
 from a1_brax import checkpoint, losses
 from a1_brax import networks as nets
-from a1_brax.config import with_overrides
-from a1_brax.curriculum import curriculum_factor
-from a1_brax.train import learning_rate, make_train, parse_overrides
+from a1_brax.config import parse_overrides, with_overrides
+from a1_brax.trainer import learning_rate, make_train
 
 
 def parse_variant(text: str) -> dict[str, str]:
@@ -40,7 +39,7 @@ def parse_variant(text: str) -> dict[str, str]:
 def replay(trainer, ts, batch, rng) -> dict:
     """One update's epochs on `batch`: per-step KL and LR used, `(num_epochs * num_minibatches,)`,
     the LR left after it and the whole batch's KL of the updated policy to the rollout's."""
-    params, opt_state, per_step = jax.jit(trainer._epochs)(ts, batch, rng)
+    params, opt_state, per_step = jax.jit(trainer.epochs)(ts, batch, rng)
     mean, log_std = nets.action_distribution(trainer.networks, ts.normalizer, params, batch.obs)
     kl_after = jnp.mean(losses.diagonal_gaussian_kl(batch.old_mean, ts.params["log_std"], mean, log_std))
     return {"kl": np.asarray(per_step["ppo/kl"]).ravel().tolist(),
@@ -80,11 +79,10 @@ def main(argv: list[str] | None = None) -> int:
     ts = (manager.restore_latest(template) if args.step is None
           else manager.restore_step(args.step, template))
     k_roll, k_learn = jax.random.split(jax.random.PRNGKey(args.seed))
-    k_c = curriculum_factor(ts.update, cfg.train.num_updates, cfg.curriculum)
     t0 = time.time()
-    at_k_c = ts.replace(env_state=trainer.env.with_curriculum(ts.env_state, k_c))  # as Trainer._update
-    env_state, rollout, _ = jax.jit(trainer._rollout)(at_k_c, k_roll)
-    batch = jax.jit(trainer._batch)(ts, env_state, rollout)
+    at_k_c, k_c = trainer.at_curriculum(ts)  # as an update starts
+    env_state, rollout, _ = jax.jit(trainer.rollout)(at_k_c, k_roll)
+    batch = jax.jit(trainer.samples)(ts, env_state, rollout)
     print(f"rollout of {cfg.env.num_worlds} worlds x {cfg.train.rollout_steps} steps: {time.time() - t0:.0f} s", flush=True)
     results = {}
     for name, variant_cfg in cfgs.items():

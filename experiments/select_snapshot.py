@@ -16,9 +16,6 @@ import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 from a1_brax import checkpoint, eval as evaluation, native  # noqa: E402
 
 

@@ -12,7 +12,7 @@ around the actor's near-zero mean):
   policy_store    ... and each step's transition stacked by the scan, final_obs included;
   policy_store_nofinal   ... the same without final_obs;
   full            ... and the step metrics summed each step, one sum a metric: what
-                  `Trainer._rollout` does but the critic's batched call after the scan;
+                  `Trainer.rollout` does but the critic's batched call after the scan;
   full_stacked    ... the metrics stacked into one (metrics, N) array and summed in one call;
   full_packed     ... and the transition packed into one (N, 2 obs + 2 actions + 4) array a step;
   full_carry      `full` with each metric added into a per-world (N,) sum carried by the scan
@@ -22,8 +22,8 @@ around the actor's near-zero mean):
                   scan in one batched call each (what PPO needs, from fewer stored arrays);
   final_value     `full_carry` storing the critic's value of final_obs, (N,) a step from a
                   per-step critic call, instead of final_obs itself (N, obs): all GAE needs of it;
-  trainer         `Trainer._rollout` itself (the critic's values of all T x N included).
-Then `Trainer._batch` (critic values, GAE) and `Trainer._learn` (the PPO epochs) under each
+  trainer         `Trainer.rollout` itself (the critic's values of all T x N included).
+Then `Trainer.samples` (critic values, GAE) and `Trainer.learn` (the PPO epochs) under each
 `--precisions`: "default" is what training uses (TF32 on an H100/H200), "float32" and
 "tensorfloat32" are `jax.default_matmul_precision`'s, "bf16-networks" the networks computing in
 bfloat16 on the same float32 parameters (`ppo.network_dtype = "bfloat16"`). JAX's own "bfloat16"
@@ -37,21 +37,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from a1_brax import networks as nets  # noqa: E402
-from a1_brax.train import make_train, parse_overrides  # noqa: E402
-
-sys.path.insert(0, str(ROOT / "experiments"))
-from bench import _timed as timed, block, card_name, config_for, git_state, memory, versions  # noqa: E402
+from a1_brax import networks as nets
+from a1_brax.config import parse_overrides
+from a1_brax.trainer import make_train
+from bench import block, card_name, config_for, git_state, memory, timed, versions  # experiments/bench.py
 
 
 def with_bf16_networks(trainer):
@@ -68,7 +62,7 @@ CARRIED = ("full_carry", "lean", "final_value")  # metrics summed per world in t
 def make_rollout(trainer, variant: str):
     """`rollout(ts, rng)` of one variant (see the module docstring)."""
     if variant == "trainer":
-        return trainer._rollout
+        return trainer.rollout
     env, networks = trainer.env, trainer.networks
     step_fn = jax.vmap(env.step)
     std = jnp.exp(trainer.cfg.ppo.init_log_std)
@@ -173,15 +167,15 @@ def main(argv=None) -> int:
         del out, fn
 
     if kept is None:
-        kept = block(jax.jit(trainer._rollout)(ts, rng))
+        kept = block(jax.jit(trainer.rollout)(ts, rng))
     env_state, rollout, _ = kept
-    first, mean, batch = timed(jax.jit(trainer._batch), ts, env_state, rollout, repeats=args.repeats)
+    first, mean, batch = timed(jax.jit(trainer.samples), ts, env_state, rollout, repeats=args.repeats)
     record("batch (critic values, GAE)", first, mean)
     for precision in args.precisions:
         named = precision not in ("default", "bf16-networks")
         learner = with_bf16_networks(trainer) if precision == "bf16-networks" else trainer
         with jax.default_matmul_precision(precision if named else None):
-            learn = jax.jit(learner._learn)
+            learn = jax.jit(learner.learn)
             first, mean, (_, _, metrics) = timed(learn, ts, batch, rng, repeats=args.repeats)
         record(f"learn/{precision}", first, mean,
                kl=round(float(metrics["ppo/kl"]), 6),

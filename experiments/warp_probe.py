@@ -33,12 +33,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-ROOT = Path(__file__).resolve().parent.parent
-for path in (ROOT, ROOT / "experiments"):
-    if str(path) not in sys.path:
-        sys.path.insert(0, str(path))
-
-import bench  # noqa: E402  (card name, versions)
+import bench  # noqa: E402  (experiments/bench.py, beside this script: card name, versions)
 from a1_brax import backend, robot  # noqa: E402
 from a1_brax.config import load_config  # noqa: E402
 

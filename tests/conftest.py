@@ -154,3 +154,28 @@ def one_error_line(stderr: str) -> str:
     assert len(lines) == 1 and lines[0].startswith("error: "), stderr[-3000:]
     assert "Traceback" not in stderr
     return lines[0]
+
+
+# A PPO run small enough for the CPU: the trainer's, the run loop's and the CLI's tests share it
+# (and so its compiled programs, through the compilation cache).
+TINY = {
+    "env.num_worlds": 8, "train.rollout_steps": 8, "train.num_updates": 4,
+    "train.updates_per_call": 2, "train.checkpoint_every": 2, "ppo.hidden_sizes": [32, 32],
+    "ppo.num_minibatches": 2, "ppo.num_epochs": 2,
+}
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    """TINY's trainer, with `init` and `run` jitted as the CLI jits them (train.run_training):
+    states placed (committed arrays: a restored checkpoint, placed, is then one more argument of
+    the same compiled `run`), `run` donating its state. So the CLI test's first run finds its
+    programs in the compilation cache. A state passed to `run` is gone: use what it returns."""
+    from a1_brax.trainer import make_train
+
+    cfg = load_config("forward", TINY)
+    trainer = make_train(cfg)
+    run = jax.jit(trainer.run, static_argnums=1, donate_argnums=0)
+    jit_init = jax.jit(trainer.init)
+    init = lambda key: trainer.place(jit_init(key))
+    return cfg, trainer, init, run

@@ -24,7 +24,9 @@ import jax
 import numpy as np
 from jax.sharding import PartitionSpec
 
-from a1_brax import checkpoint, train
+from a1_brax import checkpoint
+from a1_brax.mesh import WORLD_AXIS
+from a1_brax.trainer import make_train
 from a1_brax.config import ConfigError, load_config
 
 DEVICES = 4
@@ -63,7 +65,7 @@ def check_layout(ts, devices: int) -> None:
         if leaf.size == 0:
             continue
         assert len(leaf.sharding.device_set) == devices, leaf.sharding
-        assert leaf.sharding.spec == PartitionSpec(train.WORLD_AXIS), leaf.sharding
+        assert leaf.sharding.spec == PartitionSpec(WORLD_AXIS), leaf.sharding
         assert {s.data.shape[0] for s in leaf.addressable_shards} == {TINY["env.num_worlds"] // devices}
     for part in (ts.params, ts.opt_state, ts.normalizer, ts.rng, ts.update):
         for path, leaf in jax.tree_util.tree_leaves_with_path(part):
@@ -82,7 +84,7 @@ def main() -> int:
                           ({"train.devices": 3}, "env.num_worlds"),
                           ({"train.devices": 4, "ppo.num_minibatches": 32}, "ppo.num_minibatches")]:
         try:
-            train.make_train(load_config("forward", {**TINY, **override}))
+            make_train(load_config("forward", {**TINY, **override}))
         except ConfigError as err:
             assert f"'{key}'" in str(err), (override, str(err))
         else:
@@ -90,9 +92,9 @@ def main() -> int:
 
     cfg4 = load_config("forward", {**TINY, "train.devices": DEVICES})
     cfg1 = load_config("forward", {**TINY, "train.devices": 1})
-    t4, t1 = train.make_train(cfg4), train.make_train(cfg1)
+    t4, t1 = make_train(cfg4), make_train(cfg1)
     assert t4.num_devices == DEVICES and t1.num_devices == 1 and t1.mesh is None
-    assert train.make_train(load_config("forward", TINY)).num_devices == DEVICES  # 0: all
+    assert make_train(load_config("forward", TINY)).num_devices == DEVICES  # 0: all
     init4, run4 = jax.jit(t4.init), jax.jit(t4.run, static_argnums=1)
     init1, run1 = jax.jit(t1.init), jax.jit(t1.run, static_argnums=1)
     key = jax.random.PRNGKey(0)

@@ -86,7 +86,7 @@ def test_mismatched_checkpoint_is_rejected(tmp_path):
 def _training_state(value: float, task: int | None):
     """A small TrainingState whose env info has a task index (`task`) or, as before batches, none."""
     from brax.envs.base import State
-    from a1_brax.train import TrainingState
+    from a1_brax.trainer import TrainingState
 
     info = {"rng": jnp.full(2, value)} | ({} if task is None else {"task": jnp.asarray(task, jnp.int32)})
     env = State(pipeline_state=None, obs=jnp.full(4, value), reward=jnp.zeros(()), done=jnp.zeros(()),
@@ -105,19 +105,11 @@ def test_the_task_index_is_not_saved_and_older_checkpoints_restore(tmp_path):
     restored = checkpoint.CheckpointManager(tmp_path / "old").restore_latest(_training_state(0.0, task=1))
     assert int(restored.update) == 5 and int(restored.env_state.info["task"]) == 1
     np.testing.assert_array_equal(restored.params["w"], np.full(3, 5.0))
-    # A checkpoint that holds the index (early batches saved it) restores as well, and
-    # the index still comes from the template.
-    held = checkpoint.CheckpointManager(tmp_path / "held")
-    held._manager.save(7, args=checkpoint.ocp.args.StandardSave(
-        checkpoint._to_savable(_training_state(7.0, task=3), keep_unsaved=True)))
-    held._manager.wait_until_finished()
-    restored = checkpoint.CheckpointManager(tmp_path / "held").restore_latest(_training_state(0.0, task=1))
-    assert int(restored.update) == 7 and int(restored.env_state.info["task"]) == 1
 
 
 def _small_state(update: int, value: float):
     """A small TrainingState that CheckpointManager.save takes (actor, log-std, normaliser)."""
-    from a1_brax.train import TrainingState
+    from a1_brax.trainer import TrainingState
 
     params = {"actor": {"w": jnp.full(3, value)}, "log_std": jnp.zeros(2), "critic": {"w": jnp.ones(2)}}
     return TrainingState(params=params, opt_state=(), normalizer=nets.Normalizer(jnp.zeros(4), jnp.ones(4)),
@@ -150,7 +142,7 @@ def test_a_full_disk_during_a_save_keeps_the_previous_checkpoint_and_says_so(tmp
         manager.save(_small_state(6, 3.0), cfg)
     monkeypatch.undo()
     reopened = checkpoint.CheckpointManager(tmp_path)
-    assert sorted(reopened._manager.all_steps()) == [2, 6]
+    assert reopened.all_steps() == [2, 6]
     assert (tmp_path / checkpoint.POLICY_FILE).read_bytes() == policy  # whole, the previous one
     assert sorted(p.name for p in (tmp_path / checkpoint.SNAPSHOT_DIR).iterdir()) == ["000002.msgpack"]
     assert checkpoint.load_policy(tmp_path)[3] == 2

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from a1_brax import batch, checkpoint, cli_errors, config, demo, distill, export, navigate, plots, train
+from a1_brax import batch, checkpoint, cli_errors, config, demo, distill, export, navigate, plots, runs, train
 from a1_brax import eval as evaluation
 from a1_brax import networks as nets
 from a1_brax.cli_errors import ArgumentParser, UserError, cli
@@ -209,7 +209,7 @@ def test_a_run_stopped_while_being_set_up_is_started_again_by_its_command(tmp_pa
         assert "start it again with the command that made it (the same --run-dir)" in line
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
     for directory in (run, lanes / "forward"):  # what a new run checks before it starts there
-        train.check_new_run(directory, resume=False)
+        runs.check_new_run(directory, resume=False)
         with runfiles.RunLock(directory):
             pass
 
@@ -305,7 +305,7 @@ def test_a_checkpoint_of_another_config_names_the_keys_that_differ(tmp_path):
     state_of = lambda c: {"w": jnp.zeros(5 if c.ppo.critic_learning_rate else 3)}
     asked = load_config("forward", {**TINY, "ppo.critic_learning_rate": 1e-3, "train.num_updates": 8})
     with pytest.raises(checkpoint.CheckpointError) as caught:
-        train.restore_for_resume(checkpoint.CheckpointManager(tmp_path), state_of(asked), tmp_path, asked, state_of)
+        runs.restore_for_resume(checkpoint.CheckpointManager(tmp_path), state_of(asked), tmp_path, asked, state_of)
     text = str(caught.value)
     assert ("differs from the run's config.json in ppo.critic_learning_rate (0.0 in the run, 0.001 now); "
             "train.num_updates (4 in the run, 8 now): resume without those --set overrides") in text
@@ -313,5 +313,5 @@ def test_a_checkpoint_of_another_config_names_the_keys_that_differ(tmp_path):
     # The same config, or differences that leave the state as it was: the checkpoints are corrupt.
     for same in (cfg, load_config("forward", {**TINY, "train.num_updates": 8})):
         with pytest.raises(checkpoint.UnusableCheckpoints, match="no usable checkpoint"):
-            train.restore_for_resume(checkpoint.CheckpointManager(tmp_path), {"w": jnp.zeros(5)}, tmp_path, same, state_of)
+            runs.restore_for_resume(checkpoint.CheckpointManager(tmp_path), {"w": jnp.zeros(5)}, tmp_path, same, state_of)
     assert checkpoint.CheckpointManager(tmp_path).latest_step() == 2  # nothing moved aside

@@ -93,7 +93,7 @@ def test_ppo_loss_matches_hand_computation():
     old_mean = rng.normal(size=(B, 2)).astype(np.float32)
     advantage = rng.normal(size=B).astype(np.float32)
     target = rng.normal(size=B).astype(np.float32)
-    batch = losses.Batch(obs=jnp.asarray(obs), action=jnp.asarray(action), log_prob=jnp.asarray(old_log_prob),
+    batch = losses.Samples(obs=jnp.asarray(obs), action=jnp.asarray(action), log_prob=jnp.asarray(old_log_prob),
                          old_mean=jnp.asarray(old_mean), advantage=jnp.asarray(advantage), target_value=jnp.asarray(target))
     old_log_std = jnp.array([-0.4, 0.1])
     loss, metrics = losses.compute_ppo_loss(params, old_log_std, networks, normalizer, batch, cfg)

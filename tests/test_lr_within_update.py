@@ -1,5 +1,5 @@
 """experiments/lr_within_update.py: its variant syntax and its summary of a replayed update
-(the replay itself is `Trainer._epochs`, whose per-step LR test_train.py checks against eq. (1))."""
+(the replay itself is `Trainer.epochs`, whose per-step LR test_trainer.py checks against eq. (1))."""
 
 import importlib.util
 import types

@@ -37,7 +37,7 @@ def test_minibatch_partition_does_not_depend_on_the_device_count(steps, worlds, 
     import jax
     import numpy as np
 
-    from a1_brax.train import minibatch_indices
+    from a1_brax.mesh import minibatch_indices
 
     indices = jax.jit(minibatch_indices, static_argnums=(1, 2, 3))
     key = jax.random.PRNGKey(3)
