@@ -10,11 +10,18 @@ from pathlib import Path
 import pytest
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
-sys.path.insert(0, str(EXPERIMENTS))  # bench_impl imports experiments/bench.py as `bench`
-spec = importlib.util.spec_from_file_location("bench_impl", EXPERIMENTS / "bench_impl.py")
-bench_impl = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(bench_impl)
-bench = bench_impl.bench
+
+
+def _load(name: str):
+    """experiments/<name>.py as the module `name`, as a script beside it imports it."""
+    spec = importlib.util.spec_from_file_location(name, EXPERIMENTS / f"{name}.py")
+    module = sys.modules[name] = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+bench = _load("bench")  # bench_impl imports experiments/bench.py as `bench`
+bench_impl = _load("bench_impl")
 
 
 def _results(out: Path) -> dict:
