@@ -19,7 +19,7 @@ import sys
 
 from a1_brax import __version__
 from a1_brax.cli_errors import ArgumentParser, cli, path_argument, policy_argument
-from a1_brax.config import ROBOTS, available_tasks
+from a1_brax.config import ROBOTS, available_tasks, parse_overrides
 from a1_brax.evaluation import ENGINES, evaluate
 
 
@@ -58,7 +58,6 @@ def main(argv: list[str] | None = None) -> int:
                         "(turn_cw <-> turn_ccw; the others on their own)")
     parser.add_argument("--version", action="version", version=f"a1_brax {__version__}")
     args = parser.parse_args(argv)
-    from a1_brax.train import parse_overrides
 
     overrides = parse_overrides(args.overrides)
     if args.robot is not None:

@@ -8,7 +8,7 @@ Every episode runs the deterministic policy for up to `env.episode_length` steps
 full randomisation and pushes (k_c = 1) and the default fall rule, whatever the policy was trained
 with (overrides such as `randomization.KEY` or `env.fall_on_knee_contact` change them), all
 episodes in parallel in one jitted rollout. Only each world's first episode counts; both engines
-sum it with the same `start_tally` / `tally_step` / `tally_results`.
+sum it with the same tally (tally.py).
 
 An omni policy (configs/omni.toml) runs on any task: on `forward` it is scored with forward's
 reward, termination and metrics, its observation carrying forward's command as the 3-vector
@@ -28,7 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, runfiles, symmetry, tasks
+from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, runfiles, runs, symmetry, tasks
+from a1_brax.tally import start_tally, tally_results, tally_step
 from a1_brax.config import Config, ConfigError, available_tasks, as_scored, load_config, with_overrides
 from a1_brax.env import A1Env, make_env
 
@@ -62,7 +63,7 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
     if step is None:
         cfg, params, normalizer, update = checkpoint.load_policy(checkpoint_path)
     else:
-        cfg, params, normalizer, update = checkpoint.policy_from_checkpoint(checkpoint_path, step)
+        cfg, params, normalizer, update = runs.policy_from_checkpoint(checkpoint_path, step)
     own = symmetry.mirror_task(cfg.task) if mirror else cfg.task
     if task is not None and task != own.name:
         if cfg.task.kind != "omni":
@@ -90,61 +91,6 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
     if mirror:
         policy = symmetry.mirror_policy(cfg.task, policy)
     return cfg, env, policy, update
-
-
-def start_tally(start_xy, xp=jnp) -> dict:
-    """The per-episode sums of a rollout of `len(start_xy)` worlds that start at `start_xy` (n, 2)
-    m, before its first step. `xp` is jax.numpy (MJX, inside the jitted scan) or numpy (native
-    MuJoCo, on the host); `tally_step` adds a control step, `tally_results` finishes them."""
-    zeros = xp.zeros(start_xy.shape[0])
-    return {
-        "alive": xp.ones(start_xy.shape[0], bool), "return": zeros, "discounted_return": zeros,
-        "steps": zeros, "fell": zeros, "tracked_velocity_sum": zeros, "max_penetration": zeros,
-        "knee_steps": zeros, "x": start_xy[:, 0], "y": start_xy[:, 1],
-        **{f"reward/{k}": zeros for k in rewards.TERMS},
-        **{f"error_sum_{axis}": zeros for axis in tasks.COMMAND_AXES},
-    }
-
-
-def tally_step(tally: dict, t, gamma: float, *, reward, fell, ended, tracked, penetration, knee,
-               xy, terms: dict, errors, xp=jnp) -> dict:
-    """`tally` after control step `t` (0-based) of each world still in its first episode: its
-    reward (the paper's, never clipped) and reward `terms`, whether it `fell` and whether the
-    episode `ended`, the tracked velocity, the deepest non-foot `penetration` (m), the `knee`
-    contact, the torso's `xy` (n, 2) m and the absolute tracking `errors` (one (n,) per
-    `tasks.COMMAND_AXES`)."""
-    alive = tally["alive"]
-    a = alive.astype(tally["steps"].dtype)
-    new = dict(tally)
-    new["return"] = tally["return"] + a * reward
-    new["discounted_return"] = tally["discounted_return"] + a * gamma**t * reward
-    new["steps"] = tally["steps"] + a
-    new["fell"] = xp.where(alive, fell, tally["fell"])
-    new["tracked_velocity_sum"] = tally["tracked_velocity_sum"] + a * tracked
-    new["max_penetration"] = xp.maximum(tally["max_penetration"], a * penetration)
-    new["knee_steps"] = tally["knee_steps"] + a * knee
-    new["x"] = xp.where(alive, xy[:, 0], tally["x"])
-    new["y"] = xp.where(alive, xy[:, 1], tally["y"])
-    for k in rewards.TERMS:
-        new[f"reward/{k}"] = tally[f"reward/{k}"] + a * terms[k]
-    for axis, error in zip(tasks.COMMAND_AXES, errors):
-        new[f"error_sum_{axis}"] = tally[f"error_sum_{axis}"] + a * error
-    new["alive"] = alive & ~ended
-    return new
-
-
-def tally_results(tally: dict, start_xy, command) -> dict:
-    """The per-episode numpy arrays of `rollout_episodes` from a finished `tally`."""
-    out = {k: np.asarray(v) for k, v in tally.items() if k not in ("alive", "x", "y")}
-    steps = np.maximum(out["steps"], 1)
-    out["mean_tracked_velocity"] = out.pop("tracked_velocity_sum") / steps
-    for axis in tasks.COMMAND_AXES:
-        out[f"tracking_error_{axis}"] = out.pop(f"error_sum_{axis}") / steps
-    start_xy = np.asarray(start_xy)
-    out["distance_x"] = np.asarray(tally["x"]) - start_xy[:, 0]
-    out["distance_y"] = np.asarray(tally["y"]) - start_xy[:, 1]
-    out["command"] = np.asarray(command)
-    return out
 
 
 def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,

@@ -5,7 +5,7 @@ Physics runs in `mujoco.mj_step` at MuJoCo's default, converged solver settings
 (`robot.pd_law`), pushes, observation, reward terms, episode end and command redraws (omni) are
 the environment's own (`A1Env.transition`, jitted and vmapped over episodes), fed with
 measurements that `robot.measure` reads off the native data as it reads them off `mjx.Data`, and
-the episodes are summed by evaluation's tally. So a policy that only works through MJX artefacts
+the episodes are summed by the same tally (tally.py). So a policy that only works through MJX artefacts
 shows up as a gap between the two engines' rows.
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 
 from a1_brax import randomization, rewards, tasks
 from a1_brax.env import A1Env
-from a1_brax.evaluation import start_tally, tally_results, tally_step
+from a1_brax.tally import start_tally, tally_results, tally_step
 from a1_brax.robot import Measurements, measure
 
 
@@ -69,7 +69,7 @@ def _stack(dicts: list[dict]) -> Measurements:
 
 def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0, gamma: float = 0.998) -> dict:
     """Native-MuJoCo counterpart of `evaluation.rollout_episodes` (same outputs, same randomisation,
-    the same tally: `evaluation.tally_step`)."""
+    the same tally: `tally.tally_step`)."""
     cfg = env.cfg
     robot = env.robot
     n = num_episodes

@@ -16,10 +16,7 @@ import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from a1_brax import checkpoint, evaluation, native  # noqa: E402
+from a1_brax import checkpoint, evaluation, native
 
 
 def main(argv: list[str] | None = None) -> int:

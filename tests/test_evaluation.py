@@ -107,34 +107,6 @@ def test_returns_match_a_step_by_step_loop(tiny_forward, forward_episodes):
         assert eps["return"][w] == pytest.approx(r.sum(), rel=1e-5, abs=1e-4)
         assert eps["discounted_return"][w] == pytest.approx(np.sum(gamma ** np.arange(length) * r), rel=1e-5, abs=1e-4)
 
-def test_the_tally_sums_each_world_up_to_its_first_end_alike_in_numpy_and_jax():
-    """The sums both engines keep (MJX in its scan, native MuJoCo on the host): world 0 runs two
-    steps, world 1 falls at its first; nothing counts after a world's end."""
-    start = np.array([[0.0, 0.0], [1.0, 2.0]])
-    for xp in (np, jnp):
-        tally = evaluation.start_tally(xp.asarray(start), xp=xp)
-        for t, ended in enumerate(([False, True], [True, True])):
-            one = lambda values: xp.asarray(values)
-            tally = evaluation.tally_step(
-                tally, t, 0.5, reward=one([1.0, 2.0]), fell=one([0.0, 1.0]), ended=one(ended),
-                tracked=one([0.5, 0.25]), penetration=one([0.01 * (t + 1), 0.0]), knee=one([1.0, 0.0]),
-                xy=xp.asarray(start) + t + 1, terms={k: one([1.0, 2.0]) for k in rewards.TERMS},
-                errors=[one([0.1, 0.2])] * 3, xp=xp)
-        out = evaluation.tally_results(tally, start, np.zeros(2))
-        np.testing.assert_allclose(out["steps"], [2, 1])
-        np.testing.assert_allclose(out["return"], [2.0, 2.0])
-        np.testing.assert_allclose(out["discounted_return"], [1.5, 2.0])
-        np.testing.assert_allclose(out["fell"], [0.0, 1.0])
-        np.testing.assert_allclose(out["distance_x"], [2.0, 1.0])
-        np.testing.assert_allclose(out["distance_y"], [2.0, 1.0])
-        np.testing.assert_allclose(out["max_penetration"], [0.02, 0.0], rtol=1e-6)
-        np.testing.assert_allclose(out["knee_steps"], [2.0, 0.0])
-        np.testing.assert_allclose(out["mean_tracked_velocity"], [0.5, 0.25])
-        np.testing.assert_allclose(out["tracking_error_wz"], [0.1, 0.2], rtol=1e-6)
-        np.testing.assert_allclose(out["reward/velocity"], [2.0, 2.0])
-        assert not {"alive", "x", "y"} & set(out)
-
-
 def test_cli_writes_json_markdown_and_video(tiny_forward, tmp_path):
     path = tiny_forward[0]
     video = tmp_path / "v.gif"
