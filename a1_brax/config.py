@@ -171,7 +171,8 @@ def as_scored(cfg: Config) -> Config:
 
 # Keys of removed options, each with the value it had in every config (saved configs, the
 # shipped policies' among them, still hold them): read past, or refused with another value.
-RETIRED = {"task": {"tracking_kernel": "linear", "tracking_combine": "mean", "tracking_sigma_sq": None}}
+RETIRED = {"task": {"tracking_kernel": "linear", "tracking_combine": "mean", "tracking_sigma_sq": None},
+           "env": {"previous_joints": "targets"}}
 
 
 def _without_retired(data: Mapping[str, Any]) -> dict[str, Any]:

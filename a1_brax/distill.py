@@ -47,7 +47,7 @@ from a1_brax.runs import (
 
 BASE_OBS = 49  # the observation every task shares; the command's entries follow it
 # What teacher and student must agree on for one's actions to mean the same to the other.
-INTERFACE_KEYS = ("ctrl_dt", "sim_dt", "kp", "kd", "action_scale", "previous_joints")
+INTERFACE_KEYS = ("ctrl_dt", "sim_dt", "kp", "kd", "action_scale")
 COMMAND_TOLERANCE = 1e-5  # |command - the teacher's command| below which the teacher serves it
 
 

@@ -238,7 +238,7 @@ class A1Env(Env):
             foot_vel=m.foot_vel, foot_ang_vel=m.foot_ang_vel, foot_force=m.foot_force)
         terms = self._per_task(lambda t, x: rewards.compute_rewards(x, t, cfg.reward), task, reward_inputs)
         reward = sum(terms.values())
-        obs = self._observation(m, target, prev_joint_pos, command, task, rng)
+        obs = self._observation(m, target, command, task, rng)
         finite = finite_state & jnp.all(jnp.isfinite(obs)) & jnp.isfinite(reward)
         terminated = self._fell(m) | ~finite
         truncated = ~terminated & (
@@ -311,14 +311,13 @@ class A1Env(Env):
         target = robot.standing_pose + self.cfg.env.action_scale * action
         return jnp.clip(target, robot.joint_lower, robot.joint_upper)
 
-    def _observation(self, m: Measurements, target, prev_joint_pos, command, task, rng) -> jax.Array:
-        previous = target if self.cfg.env.previous_joints == "targets" else prev_joint_pos
+    def _observation(self, m: Measurements, target, command, task, rng) -> jax.Array:
         parts = [
             m.torso_height[None],  # 1
             roll_pitch(m.torso_quat),  # 2
             m.joint_pos,  # 12
             m.joint_vel,  # 12
-            previous,  # 12
+            target,  # 12: the previous positions of joints are the targets just sent
             m.lin_vel,  # 3
             m.ang_vel,  # 3
             m.foot_contact,  # 4
@@ -345,7 +344,7 @@ class A1Env(Env):
         command = self._per_task(tasks.sample_command, task, k_cmd)
         m = measure(robot, data)
         target = jnp.asarray(robot.standing_pose, jnp.float32)
-        obs = self._observation(m, target, m.joint_pos, command, task, k_obs)
+        obs = self._observation(m, target, command, task, k_obs)
         info = {
             "rng": k_next,
             "task": task,

@@ -20,8 +20,7 @@ laid out as `a1_brax.env.OBS_GROUPS` (49 values; `forward_speed` appends the tar
     joint_pos (12)       rad, joint angles in `robot.JOINTS` order (FR, FL, RR, RL x hip, thigh, calf)
     joint_vel (12)       rad/s, same order
     previous_joints (12) rad, the joint targets sent at the previous control step (the standing
-                         pose at the first step); with env.previous_joints = "measured" the joint
-                         angles measured one control step ago instead
+                         pose at the first step)
     lin_vel (3)          m/s, torso linear velocity in the torso frame
     ang_vel (3)          rad/s, torso angular velocity in the torso frame
     contacts (4)         1.0 where a foot's normal force exceeds 1 N, else 0.0 (FR, FL, RR, RL)
@@ -73,7 +72,8 @@ OBS_UNITS = {
     "roll_pitch": ("rad", "torso roll and pitch, ZYX Euler angles"),
     "joint_pos": ("rad", "joint angles"),
     "joint_vel": ("rad/s", "joint velocities"),
-    "previous_joints": ("rad", None),  # depends on env.previous_joints, see obs_layout
+    "previous_joints": ("rad", "joint targets sent at the previous control step (after clipping; "
+                        "the standing pose at the episode's first step)"),
     "lin_vel": ("m/s", "torso linear velocity in the torso frame (x forward, y left, z up)"),
     "ang_vel": ("rad/s", "torso angular velocity in the torso frame"),
     "contacts": ("1", "1.0 where the foot's normal force exceeds 1 N, else 0.0"),
@@ -123,9 +123,6 @@ def obs_layout(cfg: Config) -> list[dict[str, Any]]:
         "joint_vel": per_joint, "previous_joints": per_joint, "lin_vel": ["x", "y", "z"],
         "ang_vel": ["x", "y", "z"], "contacts": list(LEGS),
     }
-    previous = ("joint targets sent at the previous control step (after clipping; the standing pose "
-                "at the episode's first step)" if cfg.env.previous_joints == "targets"
-                else "joint angles measured one control step ago")
     out, start = [], 0
     for name, size in groups:
         if name == "command":
@@ -134,7 +131,7 @@ def obs_layout(cfg: Config) -> list[dict[str, Any]]:
             (units, meaning), names = OBS_UNITS[name], elements[name]
         assert len(names) == size, (name, size)
         out.append({"name": name, "start": start, "size": size, "units": units,
-                    "meaning": meaning or previous, "elements": [f"{name}/{e}" for e in names]})
+                    "meaning": meaning, "elements": [f"{name}/{e}" for e in names]})
         start += size
     return out
 
@@ -347,7 +344,6 @@ def export_onnx(checkpoint_path: Path, out: Path | None = None, check_samples: i
             "name": INPUT_NAME, "shape": ["batch", obs_size], "dtype": "float32",
             "values": "raw sensor values in SI units (no normalisation on the robot side)",
             "normalisation": f"baked in: clip((obs - mean) / std, -{nets.OBS_CLIP}, {nets.OBS_CLIP})",
-            "previous_joints": cfg.env.previous_joints,
             "groups": layout,
         },
         "output": {"name": OUTPUT_NAME, "shape": ["batch", ACTION_SIZE], "dtype": "float32", **action},

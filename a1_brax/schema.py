@@ -16,8 +16,8 @@ class ConfigError(ValueError):
 
 
 @dataclasses.dataclass(frozen=True)
-class ObsNoiseConfig:
-    """Std of the additive Gaussian observation noise per group, in raw units."""
+class ObsGroups:
+    """One value per observation group (env.OBS_GROUPS), in the group's raw units."""
 
     torso_height: float
     roll_pitch: float
@@ -30,18 +30,15 @@ class ObsNoiseConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class ObsScaleConfig:
+class ObsNoiseConfig(ObsGroups):
+    """Std of the additive Gaussian observation noise per group, in raw units."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsScaleConfig(ObsGroups):
     """Constant std per observation group: obs = (raw - mean) / std. The means are the
     standing robot's (stand height, standing pose, zero velocities, contacts 0.5)."""
 
-    torso_height: float
-    roll_pitch: float
-    joint_pos: float
-    joint_vel: float
-    previous_joints: float
-    lin_vel: float
-    ang_vel: float
-    contacts: float
     command: float
 
 
@@ -61,7 +58,6 @@ class EnvConfig:
     kp: float
     kd: float
     action_scale: float
-    previous_joints: str
     arena_half_size: float
     min_torso_height: float
     max_tilt: float
@@ -249,7 +245,6 @@ TASKS = PAPER_TASKS + ("omni",)
 ALLOWED = {
     "env.robot": ROBOTS,
     "env.impl": ("jax", "warp"),
-    "env.previous_joints": ("targets", "measured"),
     "curriculum.schedule": ("linear", "power", "constant"),
     "ppo.activation": ("elu", "relu", "tanh", "swish"),
     "ppo.network_dtype": ("float32", "bfloat16"),

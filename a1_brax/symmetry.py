@@ -6,7 +6,8 @@ The mirror swaps the right and left legs (FR <-> FL, RR <-> RL) and negates the 
 an action mirrors as a joint vector does). Body-frame vectors: linear velocity (v_x, -v_y, v_z);
 angular velocity, a pseudo-vector, (-w_x, w_y, -w_z); roll negates, pitch does not. So a
 clockwise turn mirrors to a counterclockwise one, and a policy for one task, wrapped by
-`mirror_policy`, acts in its mirror task (`mirror_task`).
+`mirror_policy`, acts in its mirror task (`mirror_task`); `mirror_params` writes that mirror
+image into the actor's weights, a policy of its own.
 
 The model itself is mirror-symmetric but for the trunk's published inertia: its centre of mass
 is 4.1 mm to the left (y = +0.0041 m) and its products of inertia I_xy and I_yz are not zero
@@ -60,7 +61,7 @@ GROUP_MIRRORS = {
     "roll_pitch": _signs(-1.0, 1.0),
     "joint_pos": mirror_joints,
     "joint_vel": mirror_joints,
-    "previous_joints": mirror_joints,  # targets or measured angles, joint vectors both
+    "previous_joints": mirror_joints,  # the previous joint targets
     "lin_vel": _signs(1.0, -1.0, 1.0),  # body frame
     "ang_vel": _signs(-1.0, 1.0, -1.0),  # body frame, a pseudo-vector
     "contacts": lambda x: x[..., _LEG_SWAP],
@@ -99,3 +100,35 @@ def mirror_policy(task: TaskConfig, policy):
         return mirror_joints(action), extras
 
     return mirrored
+
+
+def _matrix(mirror, size: int) -> np.ndarray:
+    """(size, size) M of a linear mirror: mirror(x) = M x (a signed permutation here)."""
+    return np.asarray(mirror(jnp.eye(size, dtype=jnp.float32))).T.astype(np.float64)
+
+
+def mirror_params(task: TaskConfig, params: dict, normalizer) -> dict:
+    """The parameters of `mirror_policy(task, policy)` as a plain policy with the same
+    `normalizer`: with M the observation mirror, x = (obs - mean) / std and A = diag(1/std) M
+    diag(std), the mirrored policy's normalised input is A x + (M mean - mean) / std, which the
+    first layer takes (kernel A^T K, bias b + ((M mean - mean) / std) K); the action mirror J
+    goes into the last layer (kernel L J^T, bias c J^T) and permutes the log-std. The critic is
+    kept. Exact while no normalised observation reaches the clip (networks.OBS_CLIP): A is a
+    signed permutation wherever std is mirror-symmetric, as the env's is."""
+    mean, std = (np.asarray(a, np.float64) for a in (normalizer.mean, normalizer.std))
+    obs_mirror = _matrix(lambda x: mirror_observation(task, x), mean.shape[0])
+    joint_mirror = _matrix(mirror_joints, 12)
+    a = obs_mirror * std[None, :] / std[:, None]
+    offset = (obs_mirror @ mean - mean) / std
+    layers = {k: dict(v) for k, v in params["actor"]["params"].items()}
+    first, last = "Dense_0", f"Dense_{len(layers) - 1}"
+    kernel = np.asarray(layers[first]["kernel"], np.float64)
+    bias = np.asarray(layers[first]["bias"], np.float64) + offset @ kernel
+    layers[first] = {"kernel": a.T @ kernel, "bias": bias}
+    out_kernel, out_bias = (np.asarray(layers[last][k], np.float64) for k in ("kernel", "bias"))
+    layers[last] = {"kernel": out_kernel @ joint_mirror.T, "bias": out_bias @ joint_mirror.T}
+    cast = lambda new, old: jnp.asarray(new, jnp.asarray(old).dtype)
+    actor = {k: {n: cast(v, params["actor"]["params"][k][n]) for n, v in layer.items()}
+             for k, layer in layers.items()}
+    log_std = np.asarray(params["log_std"])[JOINT_PERMUTATION]
+    return {**params, "actor": {"params": actor}, "log_std": jnp.asarray(log_std)}

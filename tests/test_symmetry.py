@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from a1_brax import symmetry
+from a1_brax import networks as nets, symmetry
 from a1_brax.config import load_config
 from a1_brax.env import make_env
 
@@ -118,3 +118,30 @@ def test_the_env_is_mirror_symmetric_with_a_symmetric_trunk():
     assert np.abs(velocity[:, 0]).max() > 1e-3
     np.testing.assert_allclose(velocity[:, 0], velocity[:, 1], atol=1e-3)
     assert 0 < obs[:, 0, 45:49].mean() < 1
+
+
+@pytest.mark.parametrize("task", ["turn_ccw", "omni"])
+def test_mirror_params_act_as_the_wrapped_mirror_policy(task):
+    """The mirrored weights (symmetry.mirror_params) with the policy's own normaliser give the
+    actions of mirror_policy around the original, on observations away from the clip; the
+    log-std is the mirrored joints' and the critic is untouched."""
+    cfg = load_config(task, {"ppo.hidden_sizes": [32, 16]})
+    env = make_env(cfg)
+    networks = nets.make_networks(12, cfg.ppo)
+    params = nets.init_params(jax.random.PRNGKey(0), networks, env.observation_size, cfg.ppo)
+    leaves, treedef = jax.tree.flatten(params)
+    keys = jax.random.split(jax.random.PRNGKey(1), len(leaves))
+    params = jax.tree.unflatten(treedef, [x + 0.3 * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])
+    mean, std = env.obs_normalizer()
+    normalizer = nets.Normalizer(mean=mean, std=std)
+    rng = np.random.default_rng(2)
+    obs = jnp.asarray(np.asarray(mean) + np.asarray(std) * rng.normal(size=(32, env.observation_size)), jnp.float32)
+    wrapped = symmetry.mirror_policy(cfg.task, nets.make_policy(networks, normalizer, params, deterministic=True))
+    mirrored = symmetry.mirror_params(cfg.task, params, normalizer)
+    plain = nets.make_policy(networks, normalizer, mirrored, deterministic=True)
+    want, _ = wrapped(obs, jax.random.PRNGKey(0))
+    got, _ = plain(obs, jax.random.PRNGKey(0))
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(mirrored["log_std"]),
+                                  np.asarray(params["log_std"])[symmetry.JOINT_PERMUTATION])
+    jax.tree.map(np.testing.assert_array_equal, mirrored["critic"], params["critic"])
