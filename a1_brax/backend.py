@@ -26,20 +26,14 @@ _G = mujoco.mjtGeom
 # Most contact points MuJoCo's colliders report for one geom pair, by (lower type, higher type);
 # the pairs not listed (meshes, ellipsoids and cylinders against each other, height fields, SDFs)
 # are bounded by mujoco.mjMAXCONPAIR.
-PAIR_CONTACTS = {
-    (_G.mjGEOM_PLANE, _G.mjGEOM_SPHERE): 1,
-    (_G.mjGEOM_PLANE, _G.mjGEOM_CAPSULE): 2,
-    (_G.mjGEOM_PLANE, _G.mjGEOM_ELLIPSOID): 1,
-    (_G.mjGEOM_PLANE, _G.mjGEOM_CYLINDER): 4,
-    (_G.mjGEOM_PLANE, _G.mjGEOM_BOX): 4,
-    (_G.mjGEOM_SPHERE, _G.mjGEOM_SPHERE): 1,
-    (_G.mjGEOM_SPHERE, _G.mjGEOM_CAPSULE): 1,
-    (_G.mjGEOM_SPHERE, _G.mjGEOM_CYLINDER): 1,
-    (_G.mjGEOM_SPHERE, _G.mjGEOM_BOX): 1,
-    (_G.mjGEOM_CAPSULE, _G.mjGEOM_CAPSULE): 2,
-    (_G.mjGEOM_CAPSULE, _G.mjGEOM_BOX): 2,
-    (_G.mjGEOM_BOX, _G.mjGEOM_BOX): 8,
-}
+_PAIR_CONTACT_TABLE = """
+    PLANE SPHERE 1    PLANE CAPSULE 2    PLANE ELLIPSOID 1   PLANE CYLINDER 4   PLANE BOX 4
+    SPHERE SPHERE 1   SPHERE CAPSULE 1   SPHERE CYLINDER 1   SPHERE BOX 1
+    CAPSULE CAPSULE 2 CAPSULE BOX 2      BOX BOX 8
+"""
+_words = _PAIR_CONTACT_TABLE.split()
+PAIR_CONTACTS = {(getattr(_G, f"mjGEOM_{a}"), getattr(_G, f"mjGEOM_{b}")): int(n)
+                 for a, b, n in zip(_words[0::3], _words[1::3], _words[2::3])}
 # Constraint rows of one equality constraint, by type.
 EQUALITY_ROWS = {mujoco.mjtEq.mjEQ_CONNECT: 3, mujoco.mjtEq.mjEQ_WELD: 6,
                  mujoco.mjtEq.mjEQ_JOINT: 1, mujoco.mjtEq.mjEQ_TENDON: 1}
