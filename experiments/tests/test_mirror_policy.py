@@ -12,7 +12,7 @@ from a1_brax import checkpoint, evaluation, networks as nets
 from a1_brax.config import load_config
 from a1_brax.env import make_env
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "mirror_policy.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "mirror_policy.py"
 spec = importlib.util.spec_from_file_location("mirror_policy", SCRIPT)
 mirror_policy = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(mirror_policy)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "seed_table.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "seed_table.py"
 spec = importlib.util.spec_from_file_location("seed_table", SCRIPT)
 seed_table = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(seed_table)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "rollout_stages.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "rollout_stages.py"
 spec = importlib.util.spec_from_file_location("rollout_stages", SCRIPT)
 rollout_stages = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(rollout_stages)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "device" / "keep_batch.sh"
+SCRIPT = Path(__file__).resolve().parents[1] / "device" / "keep_batch.sh"
 
 
 def keep_batch(cwd: Path, *args: str) -> subprocess.CompletedProcess:

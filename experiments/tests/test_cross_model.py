@@ -6,7 +6,7 @@ import os
 import subprocess
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "cross_model.sh"
+SCRIPT = Path(__file__).resolve().parents[1] / "cross_model.sh"
 TASKS = ("forward", "backward", "turn_cw", "turn_ccw", "forward_speed")
 HEADER = "| task | robot | steps |\n|---|---|---|\n"
 

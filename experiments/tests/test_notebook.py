@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-NOTEBOOK = Path(__file__).resolve().parents[1] / "experiments" / "explore.ipynb"
+NOTEBOOK = Path(__file__).resolve().parents[1] / "explore.ipynb"
 CELL_TIMEOUT_S = 900  # generous: one cell compiles a rollout (~20-60 s on a 2-core CPU)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 _SPEC = importlib.util.spec_from_file_location(
-    "mirror_compare", Path(__file__).resolve().parents[1] / "experiments" / "mirror_compare.py")
+    "mirror_compare", Path(__file__).resolve().parents[1] / "mirror_compare.py")
 mirror_compare = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(mirror_compare)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "lr_within_update.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "lr_within_update.py"
 spec = importlib.util.spec_from_file_location("lr_within_update", SCRIPT)
 lr_within_update = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(lr_within_update)

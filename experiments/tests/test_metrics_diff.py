@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "metrics_diff.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "metrics_diff.py"
 spec = importlib.util.spec_from_file_location("metrics_diff", SCRIPT)
 metrics_diff = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(metrics_diff)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "run_stats.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "run_stats.py"
 spec = importlib.util.spec_from_file_location("run_stats", SCRIPT)
 run_stats = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(run_stats)
