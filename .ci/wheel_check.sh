@@ -54,7 +54,7 @@ assert result["task"] == "forward" and result["rows"][0]["episodes"] == 2, resul
 EOF
 echo "wheel check: a1-eval in $((SECONDS - step)) s"
 
-# One update is mostly compiling: XLA's quicker settings of the tests (tests/conftest.py).
+# One update is mostly compiling: XLA's quicker settings of the tests (tests/testenv.py).
 step=$SECONDS
 XLA_FLAGS="--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false" a1-train --task forward --profile cpu --run-dir run --set train.num_updates=1 \
   --set train.updates_per_call=1 --set train.checkpoint_every=1
