@@ -14,7 +14,7 @@ import pytest
 from a1_brax import batch, checkpoint, runfiles, train
 from a1_brax.config import ConfigError
 from a1_brax.logger import read_metrics
-from conftest import one_error_line
+from support import one_error_line
 
 # 5-step episodes in 8-step rollouts: every world resets within each update, so the lanes'
 # metrics cover the steps after an automatic reset too (the world must keep its task there).

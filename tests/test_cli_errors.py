@@ -21,7 +21,7 @@ from a1_brax import eval as evaluation
 from a1_brax import networks as nets
 from a1_brax.cli_errors import ArgumentParser, UserError, cli
 from a1_brax.config import ConfigError, load_config
-from conftest import one_error_line
+from support import one_error_line
 
 TINY = {"env.num_worlds": 8, "train.rollout_steps": 8, "train.num_updates": 4, "train.updates_per_call": 2,
         "train.checkpoint_every": 2, "ppo.hidden_sizes": [32, 32], "ppo.num_minibatches": 2, "ppo.num_epochs": 2}

@@ -17,7 +17,7 @@ from a1_brax import rewards
 from a1_brax.config import TASKS, ConfigError, load_config
 from a1_brax.env import Transition, make_env
 from a1_brax.robot import CONTACT_FORCE_THRESHOLD, JOINTS, TORQUE_LIMIT
-from conftest import native_data, native_foot_forces, random_rollout, set_info
+from support import native_data, native_foot_forces, random_rollout, set_info
 
 PENALTIES = [t for t in rewards.TERMS if t != "velocity"]
 

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from conftest import EnvBundle, native_data, set_info
+from support import EnvBundle, native_data, set_info
 from mujoco import mjx
 
 from a1_brax import native, randomization

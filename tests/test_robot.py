@@ -12,7 +12,7 @@ from mujoco import mjx
 
 from a1_brax import robot as R
 from a1_brax.config import load_config
-from conftest import native_data, native_foot_forces
+from support import native_data, native_foot_forces
 
 LEGS = ("FR", "FL", "RR", "RL")
 G = 9.81

@@ -15,7 +15,7 @@ from a1_brax import checkpoint, runs
 from a1_brax import networks as nets
 from a1_brax.config import load_config
 from a1_brax.trainer import TrainingState, make_train
-from conftest import TINY
+from support import TINY
 
 
 def _counting_chunks(signal_at_call=None):

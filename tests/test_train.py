@@ -10,7 +10,7 @@ import pytest
 
 from a1_brax import checkpoint, runfiles, train
 from a1_brax import eval as evaluation
-from conftest import TINY, one_error_line
+from support import TINY, one_error_line
 
 CLI_ARGS = ["--task", "forward"] + [a for k, v in TINY.items() for a in ("--set", f"{k}={json.dumps(v)}")]
 

@@ -12,7 +12,7 @@ from a1_brax import checkpoint
 from a1_brax import networks as nets
 from a1_brax.config import load_config
 from a1_brax.trainer import Rollout, learning_rate, make_optimizer, make_train, set_learning_rate
-from conftest import TINY
+from support import TINY
 
 
 @pytest.fixture(scope="module")
