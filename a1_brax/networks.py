@@ -14,6 +14,7 @@ from typing import Callable, Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from a1_brax.schema import PPOConfig
@@ -119,3 +120,13 @@ def make_policy(
         return action, {"log_prob": gaussian_log_prob(action, mean, log_std), "mean": mean}
 
     return policy
+
+
+def fold_input_map(layer: dict, matrix, offset) -> dict:
+    """A dense layer's {"kernel" (n, h), "bias" (h,)} rewritten to act on x as the given layer
+    acts on matrix @ x + offset (matrix (n, m), offset (n,)): kernel matrix^T K, bias b + offset K.
+    Computed in float64 on the host, returned in the layer's dtypes (numpy arrays)."""
+    kernel = np.asarray(layer["kernel"], np.float64)
+    bias = np.asarray(layer["bias"], np.float64) + np.asarray(offset, np.float64) @ kernel
+    return {"kernel": (np.asarray(matrix, np.float64).T @ kernel).astype(np.asarray(layer["kernel"]).dtype),
+            "bias": bias.astype(np.asarray(layer["bias"]).dtype)}

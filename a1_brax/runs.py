@@ -155,11 +155,12 @@ def warm_start(trainer: Trainer, ts: TrainingState, policy_path: Path) -> Traini
     mean, std = (np.asarray(a, np.float64)[:old] for a in trainer.env.obs_normalizer())
     mean_loaded, std_loaded = np.asarray(normalizer.mean, np.float64), np.asarray(normalizer.std, np.float64)
     actor = jax.tree.map(np.asarray, loaded["actor"])
-    first = actor["params"]["Dense_0"]
-    kernel = first["kernel"].astype(np.float64)  # (old, hidden)
-    first["bias"] = (first["bias"] + ((mean - mean_loaded) / std_loaded) @ kernel).astype(first["bias"].dtype)
-    first["kernel"] = np.concatenate([kernel * (std / std_loaded)[:, None],
-                                      np.zeros((new - old, kernel.shape[1]))]).astype(first["kernel"].dtype)
+    # the loaded policy's normalised input is x * std / std_loaded + (mean - mean_loaded) / std_loaded
+    first = nets.fold_input_map(actor["params"]["Dense_0"], np.diag(std / std_loaded),
+                                (mean - mean_loaded) / std_loaded)
+    first["kernel"] = np.concatenate([first["kernel"], np.zeros((new - old, first["kernel"].shape[1]),
+                                                                first["kernel"].dtype)])
+    actor["params"]["Dense_0"] = first
     shapes = lambda tree: jax.tree.map(np.shape, tree)  # shapes only: nothing leaves the device
     if shapes(actor) != shapes(ts.params["actor"]):
         raise checkpoint.CheckpointError(f"{policy_path}: actor parameters {shapes(actor)} do not "

@@ -21,6 +21,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
+from a1_brax import networks as nets
 from a1_brax import tasks
 from a1_brax.schema import TaskConfig
 from a1_brax.env import OBS_GROUPS
@@ -122,9 +123,7 @@ def mirror_params(task: TaskConfig, params: dict, normalizer) -> dict:
     offset = (obs_mirror @ mean - mean) / std
     layers = {k: dict(v) for k, v in params["actor"]["params"].items()}
     first, last = "Dense_0", f"Dense_{len(layers) - 1}"
-    kernel = np.asarray(layers[first]["kernel"], np.float64)
-    bias = np.asarray(layers[first]["bias"], np.float64) + offset @ kernel
-    layers[first] = {"kernel": a.T @ kernel, "bias": bias}
+    layers[first] = nets.fold_input_map(layers[first], a, offset)
     out_kernel, out_bias = (np.asarray(layers[last][k], np.float64) for k in ("kernel", "bias"))
     layers[last] = {"kernel": out_kernel @ joint_mirror.T, "bias": out_bias @ joint_mirror.T}
     cast = lambda new, old: jnp.asarray(new, jnp.asarray(old).dtype)

@@ -75,3 +75,14 @@ def test_bfloat16_network_keeps_float32_parameters_and_matches_a_numpy_forward(s
     assert got.dtype == jnp.float32
     np.testing.assert_allclose(np.asarray(got), ref, rtol=0.05, atol=0.05 * np.abs(ref).mean())
     assert not np.allclose(np.asarray(got), ref, rtol=1e-5, atol=1e-6)  # it did compute in bfloat16
+
+
+def test_fold_input_map_acts_on_x_as_the_layer_on_the_mapped_input():
+    """fold_input_map(layer, M, o) applied to x equals layer applied to M x + o."""
+    rng = np.random.default_rng(0)
+    layer = {"kernel": rng.normal(size=(5, 3)).astype(np.float32), "bias": rng.normal(size=3).astype(np.float32)}
+    matrix, offset, x = rng.normal(size=(5, 4)), rng.normal(size=5), rng.normal(size=4)
+    folded = nets.fold_input_map(layer, matrix, offset)
+    assert folded["kernel"].shape == (4, 3) and folded["kernel"].dtype == np.float32
+    expected = (matrix @ x + offset) @ layer["kernel"].astype(np.float64) + layer["bias"]
+    np.testing.assert_allclose(x @ folded["kernel"] + folded["bias"], expected, rtol=1e-5, atol=1e-5)
