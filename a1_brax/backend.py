@@ -1,5 +1,7 @@
 """The MJX implementation behind the environment, chosen by `env.impl` (docs/WARP.md).
 
+- "auto": "warp" where JAX runs on a GPU and warp-lang imports, else "jax" (`resolve_impl`):
+          the faster of the two on each, as measured (docs/WARP.md).
 - "jax":  MJX-JAX, the physics written in JAX (runs on any JAX device).
 - "warp": MJX-Warp, MuJoCo Warp's kernels called from JAX (a CUDA GPU, or Warp's CPU device);
           needs the `warp-lang` package (`pip install -e ".[warp]"`).
@@ -14,13 +16,14 @@ sizes both from upper bounds on what one world of the model can produce.
 
 from __future__ import annotations
 
+import jax
 import mujoco
 import numpy as np
 from mujoco import mjx
 
 from a1_brax.schema import ALLOWED, ConfigError
 
-IMPLS = ALLOWED["env.impl"]
+IMPLS = ("jax", "warp")  # the implementations; `env.impl` also takes "auto"
 
 _G = mujoco.mjtGeom
 # Most contact points MuJoCo's colliders report for one geom pair, by (lower type, higher type);
@@ -46,6 +49,14 @@ def warp_installed() -> bool:
     except (ImportError, RuntimeError):
         return False
     return True
+
+
+def resolve_impl(impl: str) -> str:
+    """The implementation (one of `IMPLS`) that `env.impl` = `impl` runs: itself, or for "auto"
+    "warp" where JAX's default backend is a GPU and warp-lang imports, else "jax"."""
+    if impl != "auto":
+        return impl
+    return "warp" if jax.default_backend() == "gpu" and warp_installed() else "jax"
 
 
 def _check_installed(impl: str) -> None:
@@ -112,7 +123,8 @@ def constraint_capacity(mj_model: mujoco.MjModel) -> int:
 
 
 def put_model(mj_model: mujoco.MjModel, impl: str) -> mjx.Model:
-    """The `mjx.Model` of `mj_model` for the implementation `impl` (one of `IMPLS`).
+    """The `mjx.Model` of `mj_model` for the implementation `impl` (one of `IMPLS`, or "auto":
+    `resolve_impl`).
 
     For "warp", without MuJoCo Warp's notes that the solver or its line search used all their
     iterations: the env runs a fixed few (`env.solver_iterations`, `env.ls_iterations`) on
@@ -120,6 +132,7 @@ def put_model(mj_model: mujoco.MjModel, impl: str) -> mjx.Model:
     substep. Its notes on overflowing buffers (contacts past `naconmax`, rows past `njmax`) stay.
     MJX has no public setting for this: it is the Warp option `warn_overflow` (`_quiet_solver`).
     """
+    impl = resolve_impl(impl)
     _check_installed(impl)
     model = mjx.put_model(mj_model, impl=impl)
     return _quiet_solver(model) if impl == "warp" else model
@@ -139,7 +152,9 @@ def _quiet_solver(model: mjx.Model) -> mjx.Model:
 def make_data(mj_model: mujoco.MjModel, impl: str, num_worlds: int) -> mjx.Data:
     """One world's `mjx.Data` (at qpos0) for `impl`, to be vmapped over at most `num_worlds`
     worlds per `mjx.step`: for "warp" with a contact pool of `num_worlds * contact_capacity`
-    and `constraint_capacity` constraint rows a world (MJX-JAX sizes its arrays itself)."""
+    and `constraint_capacity` constraint rows a world (MJX-JAX sizes its arrays itself). `impl`:
+    one of `IMPLS`, or "auto" (`resolve_impl`)."""
+    impl = resolve_impl(impl)
     _check_installed(impl)
     if impl == "jax":
         return mjx.make_data(mj_model, impl="jax")

@@ -163,9 +163,10 @@ def load_config(
 def as_scored(cfg: Config) -> Config:
     """`cfg` with what evaluation holds equal for every policy, whatever it was trained with:
     the paper's randomisation and pushes (`configs/base.toml`'s [randomization], nothing of the
-    robust profile's) and the default fall rule (`env.fall_on_knee_contact`)."""
+    robust profile's), the default fall rule (`env.fall_on_knee_contact`) and the default MJX
+    implementation (`env.impl`: the evaluating machine's, not the training machine's)."""
     base = load_config("forward")
-    env = dataclasses.replace(cfg.env, fall_on_knee_contact=base.env.fall_on_knee_contact)
+    env = dataclasses.replace(cfg.env, fall_on_knee_contact=base.env.fall_on_knee_contact, impl=base.env.impl)
     return dataclasses.replace(cfg, env=env, randomization=base.randomization)
 
 

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import __version__, checkpoint, networks as nets, resources, rewards, runfiles, runs, symmetry, tasks
+from a1_brax import __version__, backend, checkpoint, networks as nets, resources, rewards, runfiles, runs, symmetry, tasks
 from a1_brax.tally import start_tally, tally_results, tally_step
 from a1_brax.config import Config, ConfigError, available_tasks, as_scored, load_config, with_overrides
 from a1_brax.env import A1Env, make_env
@@ -50,7 +50,7 @@ def omni_on_task(cfg: Config, task: str) -> Config:
 
 
 def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | None = None,
-                  step: int | None = None, mirror: bool = False):
+                  step: int | None = None, mirror: bool = False, batch: int = 1):
     """(cfg, env, policy, update) of a saved policy: its config as every policy is scored
     (`config.as_scored`: the paper's randomisation and the default fall rule, whatever it was
     trained with, e.g. `--profile robust`) and then `overrides`, the env it acts in, the deterministic
@@ -74,7 +74,7 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
         cfg = omni_on_task(cfg, task)
     else:
         cfg = dataclasses.replace(cfg, task=own)
-    cfg = with_overrides(as_scored(cfg), overrides or {})
+    cfg = fit_batch(with_overrides(as_scored(cfg), overrides or {}), batch)
     env = make_env(cfg)
     obs_size = int(np.asarray(normalizer.mean).shape[0])
     if obs_size != env.observation_size:
@@ -93,6 +93,16 @@ def load_for_eval(checkpoint_path: Path, task: str | None, overrides: dict | Non
     return cfg, env, policy, update
 
 
+def fit_batch(cfg: Config, batch: int) -> Config:
+    """`cfg` with `env.num_worlds` raised, where below `batch`, to its smallest multiple that is
+    at least `batch`: MJX-Warp sizes its contact pool for `env.num_worlds` worlds a step
+    (backend.make_data), and a multiple keeps every divisibility the config was checked for."""
+    worlds = cfg.env.num_worlds
+    if batch <= worlds:
+        return cfg
+    return with_overrides(cfg, {"env.num_worlds": -(-batch // worlds) * worlds})
+
+
 def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
                      commands: np.ndarray | None = None, gamma: float = 0.998) -> dict:
     """Runs `num_episodes` worlds to their first episode end (or the time limit) at k_c = 1.
@@ -102,9 +112,13 @@ def rollout_episodes(env: A1Env, policy, num_episodes: int, seed: int = 0,
     (`tracking_error_vx`, `_vy`, `_wz`), per-term reward sums, the deepest penetration of a
     non-foot geom below the floor (`max_penetration`, m), the steps with a knee on the floor
     (`knee_steps`) and the last command. `commands` (num_episodes,) or (num_episodes, 3)
-    replaces the sampled first commands.
+    replaces the sampled first commands. With MJX-Warp, `num_episodes` may not exceed
+    `env.cfg.env.num_worlds` (its contact pool's size; `fit_batch` raises it).
     """
     horizon = env.cfg.env.episode_length
+    if backend.resolve_impl(env.cfg.env.impl) == "warp" and num_episodes > env.cfg.env.num_worlds:
+        raise ConfigError(f"{num_episodes} episodes in one MJX-Warp rollout need env.num_worlds >= "
+                          f"{num_episodes} (now {env.cfg.env.num_worlds}), which sizes its contact pool")
 
     def run(rng):
         k_reset, _ = jax.random.split(rng)  # (the split keeps earlier results reproducible)
@@ -273,7 +287,7 @@ def evaluate(checkpoint_path: Path | None = None, task: str | None = None, *, ep
         if not checkpoint_path.is_file():
             raise checkpoint.CheckpointError(f"no shipped policy for {task or 'forward'}: "
                                              "give --checkpoint RUN_DIR")
-    cfg, env, policy, update = load_for_eval(checkpoint_path, task, overrides, step, mirror)
+    cfg, env, policy, update = load_for_eval(checkpoint_path, task, overrides, step, mirror, batch=episodes)
     if sweep_speeds and cfg.task.kind != "speed":
         raise ConfigError(f"--sweep-speeds needs the forward_speed task, not '{cfg.task.name}'")
     out_dir = out_dir or resources.output_dir(checkpoint_path, "eval-mirrored" if mirror else "eval")
@@ -283,7 +297,7 @@ def evaluate(checkpoint_path: Path | None = None, task: str | None = None, *, ep
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
     seen_as += " (the policy's mirror image)" if mirror else ""
     print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on robot {cfg.env.robot}, "
-          f"{jax.devices()[0]}: {episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
+          f"{jax.devices()[0]}, MJX-{backend.resolve_impl(cfg.env.impl).capitalize()}: {episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
     rows = []
     if engine in ("mjx", "both"):
         rows.append(summarize(cfg, rollout_episodes(env, policy, episodes, seed), "mjx"))

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from a1_brax import checkpoint, host, runfiles
+from a1_brax import backend, checkpoint, host, runfiles
 from a1_brax import networks as nets
 from a1_brax.cli_errors import path_argument, short_reason
 from a1_brax.config import Config, ConfigError, available_profiles, load_config, parse_overrides, with_overrides
@@ -322,7 +322,7 @@ def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, s
 def start_line(run_dir: Path, what: str, cfg: Config, total: int, unit: str = "updates") -> str:
     """What a CLI prints before its run: the directory, what runs, its size and the device."""
     return (f"run dir {run_dir} | {what} | {cfg.env.num_worlds} worlds x {cfg.train.rollout_steps} steps x "
-            f"{total} {unit} | {jax.devices()[0]}")
+            f"{total} {unit} | {jax.devices()[0]}, MJX-{backend.resolve_impl(cfg.env.impl).capitalize()}")
 
 
 def end_line(update: int, total: int, run_dir: Path) -> str:

@@ -46,7 +46,9 @@ class ObsScaleConfig(ObsGroups):
 class EnvConfig:
     # The robot model (`ROBOTS`): assets/<robot>/scene.xml, adapted at load time (robot.py).
     robot: str
-    impl: str  # MJX implementation: "jax" (MJX-JAX) or "warp" (MuJoCo Warp; a1_brax/backend.py)
+    # MJX implementation: "auto" (MJX-Warp on a GPU with warp-lang installed, else MJX-JAX),
+    # "jax" (MJX-JAX) or "warp" (MuJoCo Warp); a1_brax/backend.py.
+    impl: str
     num_worlds: int
     episode_length: int
     ctrl_dt: float
@@ -244,7 +246,7 @@ PAPER_TASKS = ("forward", "forward_speed", "backward", "turn_cw", "turn_ccw")
 TASKS = PAPER_TASKS + ("omni",)
 ALLOWED = {
     "env.robot": ROBOTS,
-    "env.impl": ("jax", "warp"),
+    "env.impl": ("auto", "jax", "warp"),
     "curriculum.schedule": ("linear", "power", "constant"),
     "ppo.activation": ("elu", "relu", "tanh", "swish"),
     "ppo.network_dtype": ("float32", "bfloat16"),

@@ -109,6 +109,22 @@ def test_the_jax_path_is_mjx_jax_unchanged():
         assert a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("platform, installed, expected", [
+    ("gpu", True, "warp"), ("gpu", False, "jax"), ("cpu", True, "jax"), ("cpu", False, "jax")])
+def test_auto_picks_warp_on_a_gpu_with_warp_lang_else_jax(monkeypatch, platform, installed, expected):
+    monkeypatch.setattr(backend.jax, "default_backend", lambda: platform)
+    monkeypatch.setattr(backend, "warp_installed", lambda: installed)
+    assert backend.resolve_impl("auto") == expected
+    assert backend.resolve_impl("jax") == "jax" and backend.resolve_impl("warp") == "warp"
+
+
+def test_the_default_is_auto_and_runs_mjx_jax_on_this_cpu():
+    cfg = load_config("forward")
+    assert cfg.env.impl == "auto"
+    if jax.default_backend() == "cpu":
+        assert make_env(with_overrides(cfg, {"env.num_worlds": 4})).robot.mjx_model.impl == mjx.Impl.JAX
+
+
 def test_warp_without_warp_lang_is_a_config_error(monkeypatch):
     monkeypatch.setattr(backend, "warp_installed", lambda: False)
     m = load_mj_model(load_config("forward").env)

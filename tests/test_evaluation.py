@@ -289,3 +289,20 @@ def test_forward_and_omni_mirror_onto_themselves(tiny_forward, tiny_omni):
     _, _, plain, _ = evaluation.load_for_eval(tiny_omni, "turn_ccw")
     np.testing.assert_allclose(policy(obs, jax.random.PRNGKey(0))[0], symmetry.mirror_joints(
         plain(symmetry.mirror_observation(cfg.task, obs), jax.random.PRNGKey(0))[0]), atol=1e-6)
+
+
+def test_fit_batch_raises_the_worlds_to_a_multiple_that_holds_the_episodes():
+    from a1_brax.config import with_overrides
+    cfg = with_overrides(load_config("forward"), {"env.num_worlds": 100})
+    assert evaluation.fit_batch(cfg, 100) is cfg and evaluation.fit_batch(cfg, 7) is cfg
+    assert evaluation.fit_batch(cfg, 101).env.num_worlds == 200
+    assert evaluation.fit_batch(cfg, 1000).env.num_worlds == 1000
+
+
+def test_an_mjx_warp_rollout_past_its_contact_pool_is_refused(tiny_forward, monkeypatch):
+    from a1_brax import backend
+    from a1_brax.config import ConfigError
+    _, _, env, policy = tiny_forward
+    monkeypatch.setattr(backend, "resolve_impl", lambda impl: "warp")
+    with pytest.raises(ConfigError, match=r"episodes in one MJX-Warp rollout need env\.num_worlds"):
+        evaluation.rollout_episodes(env, policy, env.cfg.env.num_worlds + 1)
