@@ -59,6 +59,11 @@ def resolve_impl(impl: str) -> str:
     return "warp" if jax.default_backend() == "gpu" and warp_installed() else "jax"
 
 
+def impl_name(impl: str) -> str:
+    """What the start lines call the implementation `env.impl` = `impl` runs: "MJX-JAX" or "MJX-Warp"."""
+    return {"jax": "MJX-JAX", "warp": "MJX-Warp"}[resolve_impl(impl)]
+
+
 def _check_installed(impl: str) -> None:
     if impl == "warp" and not warp_installed():
         raise ConfigError("config key 'env.impl' = 'warp' needs the warp-lang package: "

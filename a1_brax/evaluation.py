@@ -297,7 +297,7 @@ def evaluate(checkpoint_path: Path | None = None, task: str | None = None, *, ep
     seen_as = " (command observed as a 3-vector)" if cfg.task.command_obs == "vector" else ""
     seen_as += " (the policy's mirror image)" if mirror else ""
     print(f"evaluating {cfg.task.name}{seen_as} (policy after {update} updates) on robot {cfg.env.robot}, "
-          f"{jax.devices()[0]}, MJX-{backend.resolve_impl(cfg.env.impl).capitalize()}: {episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
+          f"{jax.devices()[0]}, {backend.impl_name(cfg.env.impl)}: {episodes} episodes of up to {cfg.env.episode_length} steps, k_c = 1", flush=True)
     rows = []
     if engine in ("mjx", "both"):
         rows.append(summarize(cfg, rollout_episodes(env, policy, episodes, seed), "mjx"))

@@ -322,7 +322,7 @@ def _run_chunks(cfg, run_chunk, state, total, save, log, progress, time_limit, s
 def start_line(run_dir: Path, what: str, cfg: Config, total: int, unit: str = "updates") -> str:
     """What a CLI prints before its run: the directory, what runs, its size and the device."""
     return (f"run dir {run_dir} | {what} | {cfg.env.num_worlds} worlds x {cfg.train.rollout_steps} steps x "
-            f"{total} {unit} | {jax.devices()[0]}, MJX-{backend.resolve_impl(cfg.env.impl).capitalize()}")
+            f"{total} {unit} | {jax.devices()[0]}, {backend.impl_name(cfg.env.impl)}")
 
 
 def end_line(update: int, total: int, run_dir: Path) -> str:

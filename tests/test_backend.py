@@ -116,6 +116,7 @@ def test_auto_picks_warp_on_a_gpu_with_warp_lang_else_jax(monkeypatch, platform,
     monkeypatch.setattr(backend, "warp_installed", lambda: installed)
     assert backend.resolve_impl("auto") == expected
     assert backend.resolve_impl("jax") == "jax" and backend.resolve_impl("warp") == "warp"
+    assert backend.impl_name("auto") == {"warp": "MJX-Warp", "jax": "MJX-JAX"}[expected]
 
 
 def test_the_default_is_auto_and_runs_mjx_jax_on_this_cpu():
