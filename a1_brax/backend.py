@@ -23,7 +23,7 @@ from mujoco import mjx
 
 from a1_brax.schema import ALLOWED, ConfigError
 
-IMPLS = ("jax", "warp")  # the implementations; `env.impl` also takes "auto"
+IMPLS = tuple(i for i in ALLOWED["env.impl"] if i != "auto")  # the implementations: "jax", "warp"
 
 _G = mujoco.mjtGeom
 # Most contact points MuJoCo's colliders report for one geom pair, by (lower type, higher type);

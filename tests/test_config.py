@@ -430,16 +430,12 @@ def test_a_profile_extending_itself_or_an_unknown_profile_is_named(tmp_path, mon
         config._profile_layers("c")
 
 
-def base_impl() -> str:
-    return load_config("forward").env.impl
-
-
 def test_as_scored_keeps_the_policy_but_scores_with_the_paper_randomization_and_knee_rule():
     from a1_brax.config import as_scored
     trained = load_config("turn_cw", {"env.fall_on_knee_contact": False, "env.impl": "warp"}, profile="robust")
     scored = as_scored(trained)
-    assert scored.env.impl == "auto" == base_impl()  # the evaluating machine's implementation
     base = load_config("forward")
+    assert scored.env.impl == "auto" == base.env.impl  # the evaluating machine's implementation
     assert trained.randomization.joint_damping_range  # the robust profile randomises damping
     assert scored.randomization == base.randomization and not scored.randomization.joint_damping_range
     assert scored.env.fall_on_knee_contact is True is base.env.fall_on_knee_contact
