@@ -52,8 +52,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"no learning curves: {curves} does not read ({err})", file=sys.stderr)
         else:
             print(f"wrote {learning_curves(records, out / 'curves.png', f'{args.task} training')}")
+    # scored as the README's Table 3: on the config's robot with the config's (the paper's)
+    # velocity term, whichever robot and term the policy last trained with
+    task_cfg = load_config(args.task)
     evaluate(policy, args.task, episodes=args.episodes, out_dir=out, compare_paper=True,
-             video=out / f"{args.task}.mp4", sweep_speeds=args.task == "forward_speed")
+             video=out / f"{args.task}.mp4", sweep_speeds=args.task == "forward_speed",
+             overrides={"env.robot": task_cfg.env.robot, "task.velocity_shape": task_cfg.task.velocity_shape})
     return 0
 
 

@@ -1,4 +1,5 @@
-"""a1_brax/demo.py: the README's first command hands the shipped policy to `evaluation.evaluate`."""
+"""a1_brax/demo.py: the README's first command hands the shipped policy to `evaluation.evaluate`,
+on the config's robot and velocity term (the README's Table 3's), whichever the policy last trained with."""
 
 import pytest
 
@@ -13,4 +14,4 @@ def test_demo_evaluates_the_shipped_policy(task, sweep, tmp_path, monkeypatch):
     out = tmp_path / task
     assert calls == [((resources.shipped_policy(task), task),
                       {"episodes": 3, "out_dir": out, "compare_paper": True, "video": out / f"{task}.mp4",
-                       "sweep_speeds": sweep})]
+                       "sweep_speeds": sweep, "overrides": {"env.robot": "a1", "task.velocity_shape": "capped"}})]
